@@ -1,0 +1,76 @@
+"""Scenes: everything one world needs, in a registry keyed by name (`maze2d-open`, ...).
+
+A scene names its state dims, so goals and plots say `x`, not `obs[0]`; it knows how to make its
+env, its default dataset id and where its shipped checkpoint lives. Adding a world is adding one
+scene here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+
+from dog_core.envs import LAYOUT_TEXTS, MAZE_EPISODE_STEPS, maze_env_id
+from dog_core.envs.point_maze import ACTION_DIMS, STATE_DIMS, PointMazeEnv
+from dog_core.errors import DogError
+
+ASSETS = Path(__file__).resolve().parent.parent / "assets"
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One world: its env, state layout, data and model locations."""
+
+    name: str
+    env_id: str
+    state_dims: tuple[str, ...]
+    action_dims: tuple[str, ...]
+    max_episode_steps: int
+    default_dataset_id: str
+    make_env: Callable[..., gym.Env]
+    layout: str | None = None
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.state_dims)
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        """Where the shipped default model for this scene lives."""
+        return ASSETS / "checkpoints" / self.name
+
+    def dim_index(self, name: str) -> int:
+        """Index of a named state dim, with an error listing the valid names."""
+        if name not in self.state_dims:
+            raise DogError(f"scene {self.name!r} has no state dim {name!r}; dims: {', '.join(self.state_dims)}")
+        return self.state_dims.index(name)
+
+
+def _maze_scene(layout: str) -> Scene:
+    def make_env(**kwargs) -> PointMazeEnv:
+        return PointMazeEnv(layout=layout, **kwargs)
+
+    return Scene(
+        name=f"maze2d-{layout}",
+        env_id=maze_env_id(layout),
+        state_dims=STATE_DIMS,
+        action_dims=ACTION_DIMS,
+        max_episode_steps=MAZE_EPISODE_STEPS[layout],
+        default_dataset_id=f"dog/maze2d-{layout}-v0",
+        make_env=make_env,
+        layout=layout,
+    )
+
+
+SCENES: dict[str, Scene] = {s.name: s for s in (_maze_scene(name) for name in LAYOUT_TEXTS)}
+DEFAULT_SCENE = "maze2d-open"
+
+
+def get_scene(name: str) -> Scene:
+    """The scene called `name`, or a DogError listing the known ones."""
+    if name not in SCENES:
+        raise DogError(f"unknown scene {name!r}; known scenes: {', '.join(SCENES)}")
+    return SCENES[name]
