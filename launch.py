@@ -8,19 +8,22 @@ import sys
 
 def main() -> int:
     parser = argparse.ArgumentParser(description="Start the DOG playground (a viser server).")
-    parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default %(default)s)")
+    parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default %(default)s; 0.0.0.0 for all)")
     parser.add_argument("--port", type=int, default=8080)
     parser.add_argument("--scene", default="maze2d-open")
-    parser.parse_args()
+    parser.add_argument("--checkpoint", default=None, help="checkpoint dir (default: the scene's shipped one)")
+    args = parser.parse_args()
+    from dog_core.errors import DogError
+    from playground.app import PlaygroundConfig, run
+
     try:
-        from playground.app import run  # noqa: F401  (arrives with the playground)
-    except ImportError:
-        print(
-            "The browser playground is not built yet. Until it is, generate the offline dataset with:\n"
-            "  python -m dog_core generate --scene maze2d-open --steps 1000000 --seed 0",
-            file=sys.stderr,
-        )
-        return 1
+        run(PlaygroundConfig(host=args.host, port=args.port, scene=args.scene, checkpoint=args.checkpoint))
+    except DogError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"error: cannot serve on {args.host}:{args.port}: {e.strerror or e}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -58,6 +58,180 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from dog_core.data.loader import load_offline_dataset
+    from dog_core.scenes import get_scene
+    from dog_core.training.train import ExecutorTrainConfig, PlannerTrainConfig, train_executor, train_planner
+
+    if args.planner_only and args.executor_only:
+        raise DogError("--planner-only and --executor-only exclude each other")
+    scene = get_scene(args.scene)
+    dataset_id = args.dataset_id or scene.default_dataset_id
+    common = {k: v for k, v in (("seed", args.seed), ("threads", args.threads)) if v is not None}
+    planner_cfg, executor_cfg = PlannerTrainConfig(), ExecutorTrainConfig()
+    p_loop = {**common, **({"steps": args.planner_steps} if args.planner_steps is not None else {})}
+    e_loop = {**common, **({"steps": args.executor_steps} if args.executor_steps is not None else {})}
+    planner_cfg = replace(planner_cfg, loop=replace(planner_cfg.loop, **p_loop))
+    executor_cfg = replace(executor_cfg, loop=replace(executor_cfg.loop, **e_loop))
+    dataset = load_offline_dataset(dataset_id)
+    print(f"dataset {dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}")
+    jobs = [("planner", train_planner, planner_cfg), ("executor", train_executor, executor_cfg)]
+    for name, train, cfg in jobs:
+        if (name == "planner" and args.executor_only) or (name == "executor" and args.planner_only):
+            continue
+        r = train(scene, dataset, cfg, args.out, progress=not args.quiet)
+        tail = r.losses[-100:]
+        print(
+            f"{name}: {r.steps} steps (resumed from {r.resumed_from}), {r.seconds:.0f} s, "
+            f"final loss {sum(tail) / max(len(tail), 1):.4f}"
+        )
+    return 0
+
+
+def _checkpoint(args: argparse.Namespace, scene):
+    """The checkpoint dir (--checkpoint or the scene's shipped one) and the command that makes it."""
+    from dog_core.planning.planner import TRAIN_HINT
+
+    directory = args.checkpoint or scene.checkpoint_dir
+    return directory, TRAIN_HINT.format(scene=scene.name, dataset=scene.default_dataset_id, out=directory)
+
+
+def _cmd_sample(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from dog_core.goals import parse_goal
+    from dog_core.planning.guided import SamplerSettings, sample_plans
+    from dog_core.planning.planner import DiffusionPlanner
+    from dog_core.scenes import get_scene
+
+    scene = get_scene(args.scene)
+    if args.samples < 1:
+        raise DogError(f"--samples must be >= 1, got {args.samples}")
+    env = scene.make_env()
+    try:
+        env.reset(options={"start": args.start})  # validates the start against walls
+    except DogError as e:
+        raise DogError(f"--start {args.start[0]:g} {args.start[1]:g}: {e}") from None
+    goal = parse_goal(args.goal or "", scene.state_dims)
+    settings = SamplerSettings(
+        samples=args.samples, method=args.method, steps=args.steps, scale=args.scale, grad_norm=args.grad_norm
+    )
+    directory, hint = _checkpoint(args, scene)
+    planner = DiffusionPlanner.load(directory, hint=hint)
+    plan = sample_plans(planner, goal, np.array(args.start), settings, seed=args.seed)
+    plans = plan.plans[0]
+    energies = {f"energy_{name}": values[0] for name, values in plan.terms.items()}
+    try:
+        np.savez(
+            args.out,
+            plans=plans,
+            dims=np.array(planner.state_dims),
+            stride=planner.stride,
+            start=np.array(args.start),
+            goal=goal.to_spec(),
+            energy=plan.energy[0],
+            valid=plan.valid[0],
+            chosen=plan.chosen[0],
+            **energies,
+        )
+    except OSError as e:
+        raise DogError(f"cannot write {args.out}: {e.strerror}") from None
+    print(
+        f"wrote {args.out}: plans {plans.shape} ({', '.join(planner.state_dims)}), stride {planner.stride}, "
+        f"goal {goal.to_spec() or '(none)'}, {plan.seconds:.2f} s ({args.method})"
+    )
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    import numpy as np
+
+    from dog_core.envs import get_layout
+    from dog_core.evaluation.evaluate import METHODS, evaluate_scenario, plot_results
+    from dog_core.evaluation.scenarios import PAPER_START, Scenario, get_scenarios
+    from dog_core.goals import parse_goal
+    from dog_core.goals.terms import Reach
+    from dog_core.models.executor import load_executor
+    from dog_core.planning.agent import AgentConfig
+    from dog_core.planning.guided import SamplerSettings
+    from dog_core.planning.planner import DiffusionPlanner
+    from dog_core.scenes import get_scene
+    from dog_core.shapes import parse_shape
+
+    scene = get_scene(args.scene)
+    if scene.layout is None:
+        raise DogError(f"scene {scene.name!r} has no maze scenarios")
+    layout = get_layout(scene.layout)
+    start = tuple(args.start) if args.start else PAPER_START
+    if args.goal is not None or args.obstacle:
+        for spec in args.obstacle:
+            parse_shape(spec)
+        scenarios = [Scenario("custom", args.goal or "", tuple(args.obstacle), success="")]
+    else:
+        scenarios = get_scenarios(args.scenario)
+    methods = list(METHODS) if "all" in args.method else list(dict.fromkeys(args.method))
+    for sc in scenarios:  # check every goal before running anything
+        for term in parse_goal(sc.goal, scene.state_dims).terms:
+            if isinstance(term, Reach) and {"x", "y"} <= set(term.targets):
+                tx, ty = term.targets["x"], term.targets["y"]
+                if not layout.is_free_point(tx, ty):
+                    raise DogError(f"target ({tx:g}, {ty:g}) of {term.to_spec()!r} is outside the maze's free space")
+    directory, hint = _checkpoint(args, scene)
+    planner = DiffusionPlanner.load(directory, hint=hint)
+    executor = load_executor(directory, hint=hint)
+    settings = SamplerSettings(
+        samples=args.samples, method=args.sample_method, steps=args.steps, scale=args.scale, grad_norm=args.grad_norm
+    )
+    agent_cfg = AgentConfig(replan_every=args.replan_every, max_steps=args.max_steps)
+    results, report = [], {}
+    for sc in scenarios:
+        for method in methods:
+            t0 = time.perf_counter()
+            res = evaluate_scenario(
+                planner, executor, layout, sc, args.episodes, start, settings, agent_cfg, method=method, seed=args.seed
+            )
+            res.metrics["seconds"] = time.perf_counter() - t0
+            results.append(res)
+            report.setdefault(sc.name, {})[method] = res.metrics
+            m = res.metrics
+            rate = f"{100 * m['success_rate']:.0f}%" if "success_rate" in m else "-"
+            print(
+                f"{sc.name:15s} {method:7s} success {rate:>5s}  path {m['path_length_mean']:.2f}  "
+                f"end {np.round(m['endpoint_mean'], 2).tolist()} +- {np.round(m['endpoint_std'], 2).tolist()}  "
+                f"contact {100 * m['obstacle_contact_rate']:.0f}%  plan p50 {m['plan_latency_ms_p50']:.0f} ms  "
+                f"({m['seconds']:.0f} s)"
+            )
+    report_all = {
+        "scene": scene.name,
+        "checkpoint": str(directory),
+        "settings": settings.__dict__,
+        "agent": agent_cfg.__dict__,
+        "seed": args.seed,
+        "scenarios": report,
+    }
+    try:
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(report_all, f, indent=2)
+        if args.trajectories:
+            arrays = {f"{r.scenario.name}/{r.method}/states": r.rollout.states for r in results}
+            np.savez(
+                args.trajectories,
+                dims=np.array(scene.state_dims),
+                obstacles=json.dumps({r.scenario.name: list(r.scenario.obstacles) for r in results}),
+                **arrays,
+            )
+        if args.plot:
+            plot_results([r for r in results if r.method == methods[0]], layout, args.plot)
+    except OSError as e:
+        raise DogError(f"cannot write results: {e}") from None
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from dog_core.scenes import DEFAULT_SCENE
 
@@ -75,6 +249,61 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--episode-steps", type=int, default=1000, help="episode length (default %(default)s)")
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(func=_cmd_generate)
+
+    tr = sub.add_parser("train", help="train a scene's planner and executor")
+    tr.add_argument("--scene", default=DEFAULT_SCENE)
+    tr.add_argument("--dataset-id", default=None, help="Minari dataset id (default: the scene's)")
+    tr.add_argument("--out", required=True, help="checkpoint directory (resumes if it holds a run)")
+    tr.add_argument("--planner-only", action="store_true")
+    tr.add_argument("--executor-only", action="store_true")
+    tr.add_argument("--planner-steps", type=int, default=None, help="override the planner's training steps")
+    tr.add_argument("--executor-steps", type=int, default=None, help="override the executor's training steps")
+    tr.add_argument("--seed", type=int, default=None)
+    tr.add_argument("--threads", type=int, default=None, help="torch threads")
+    tr.add_argument("--quiet", action="store_true")
+    tr.set_defaults(func=_cmd_train)
+
+    sa = sub.add_parser("sample", help="sample the planner's plan distribution from a start")
+    sa.add_argument("--scene", default=DEFAULT_SCENE)
+    sa.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"), required=True)
+    sa.add_argument("--samples", type=int, default=64)
+    sa.add_argument("--seed", type=int, default=0)
+    sa.add_argument("--method", choices=("ddpm", "ddim"), default="ddpm")
+    sa.add_argument("--steps", type=int, default=None, help="DDIM steps (default: all)")
+    sa.add_argument("--goal", default=None, help="goal spec, e.g. 'reach:x=5,y=5 ; avoid:circle,cx=4,cy=4,r=0.6'")
+    sa.add_argument("--scale", type=float, default=0.1, help="guidance scale (default %(default)s)")
+    sa.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
+    sa.add_argument("--checkpoint", default=None, help="checkpoint dir (default: the shipped one)")
+    sa.add_argument("--out", required=True, help="output .npz")
+    sa.set_defaults(func=_cmd_sample)
+
+    ev = sub.add_parser("evaluate", help="run the paper's maze scenarios as closed-loop episodes")
+    ev.add_argument("--scene", default=DEFAULT_SCENE)
+    ev.add_argument("--scenario", default="all", help="a scenario name or 'all'")
+    ev.add_argument("--episodes", type=int, default=100)
+    ev.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"), default=None)
+    ev.add_argument("--goal", default=None, help="a custom goal spec (runs one 'custom' scenario)")
+    ev.add_argument("--obstacle", action="append", default=[], help="a solid obstacle spec (repeatable)")
+    ev.add_argument("--max-steps", type=int, default=250)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument(
+        "--method",
+        action="append",
+        choices=("guided", "rank", "pd", "all"),
+        default=None,
+        help="guided (default), rank (unguided best-of-N), pd (PD controller); repeatable",
+    )
+    ev.add_argument("--samples", type=int, default=16)
+    ev.add_argument("--sample-method", choices=("ddpm", "ddim"), default="ddim")
+    ev.add_argument("--steps", type=int, default=10, help="DDIM steps")
+    ev.add_argument("--scale", type=float, default=0.1)
+    ev.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
+    ev.add_argument("--replan-every", type=int, default=25)
+    ev.add_argument("--checkpoint", default=None)
+    ev.add_argument("--json", default=None)
+    ev.add_argument("--trajectories", default=None)
+    ev.add_argument("--plot", default=None)
+    ev.set_defaults(func=_cmd_evaluate)
     return parser
 
 
@@ -85,6 +314,8 @@ def _raise_interrupt(signum, frame):  # SIGTERM behaves like Ctrl-C: clean up, t
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "method", None) is None and args.command == "evaluate":
+        args.method = ["guided"]
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         return args.func(args)
@@ -92,7 +323,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"\ninterrupted: {args.command} stopped; nothing half-written was left", file=sys.stderr)
+        after = {
+            "generate": "no dataset was written",
+            "train": "rerun the same command to resume from the last periodic checkpoint",
+        }.get(args.command, "nothing was written")
+        print(f"\ninterrupted: {args.command} stopped; {after}", file=sys.stderr)
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)

@@ -1,0 +1,91 @@
+"""The paper's maze scenarios (its maze figure), each a goal spec, solid obstacles and a success test.
+
+All start from the centre of the open maze, (3, 3), with x and y both running 1..5 over the free
+cells. "Right-bottom" is +x, -y as the figure draws it (x to the right, y up).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from dog_core.errors import DogError
+
+PAPER_START = (3.0, 3.0)
+SUCCESS_RADIUS = 0.5
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named goal with its physics obstacles and how success is judged."""
+
+    name: str
+    goal: str
+    obstacles: tuple[str, ...] = ()
+    target: tuple[float, float] | None = None
+    """The point whose final distance < 0.5 counts as success, where there is one."""
+    success: str = ""
+    """One line saying what success means, for the JSON."""
+
+    def succeeded(self, final_xy: np.ndarray) -> np.ndarray | None:
+        """Per-episode success from final positions [E, 2], or None where the scenario has no test."""
+        test = _SUCCESS.get(self.name)
+        return None if test is None else test(self, final_xy)
+
+
+def _reached(s: Scenario, xy: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(xy - np.array(s.target), axis=1) < SUCCESS_RADIUS
+
+
+_SUCCESS: dict[str, Callable[[Scenario, np.ndarray], np.ndarray]] = {
+    "to-destination": _reached,
+    "zero-shot": _reached,
+    "hybrid": _reached,
+    "partial-x1": lambda s, xy: np.abs(xy[:, 0] - 1.0) <= 0.3,
+    "partial-x5": lambda s, xy: np.abs(xy[:, 0] - 5.0) <= 0.3,
+    "direction": lambda s, xy: (xy[:, 0] > PAPER_START[0]) & (xy[:, 1] < PAPER_START[1]),
+}
+
+# The impassable cells of the zero-shot case: a wall across x = 4 leaving gaps at both ends.
+ZERO_SHOT_BOX = "box,x0=3.5,y0=1.5,x1=4.5,y1=4.5"
+HYBRID_FIRE = "circle,cx=4,cy=4,r=0.6"
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario("unintentional", "", success="none: the unguided plan distribution"),
+        Scenario("to-destination", "reach:x=5,y=5", target=(5.0, 5.0), success="final distance to (5, 5) < 0.5"),
+        Scenario("stay-close", "stay_close", success="none: compare path length with unintentional"),
+        Scenario("move-faraway", "move_far", success="none: compare path length with unintentional"),
+        Scenario(
+            "direction", "direction:dx=1,dy=-1", success="final position in the right-bottom quadrant (x > 3, y < 3)"
+        ),
+        Scenario("partial-x1", "partial:x=1", success="|x_end - 1| <= 0.3"),
+        Scenario("partial-x5", "partial:x=5", success="|x_end - 5| <= 0.3"),
+        Scenario(
+            "zero-shot",
+            f"reach:x=5,y=3 ; avoid:{ZERO_SHOT_BOX},w=20",
+            obstacles=(ZERO_SHOT_BOX,),
+            target=(5.0, 3.0),
+            success="final distance to (5, 3), behind impassable cells, < 0.5",
+        ),
+        Scenario(
+            "hybrid",
+            f"reach:x=5,y=5 ; avoid:{HYBRID_FIRE},w=20",
+            obstacles=(HYBRID_FIRE,),
+            target=(5.0, 5.0),
+            success="final distance to (5, 5) < 0.5 while avoiding the fire at (4, 4)",
+        ),
+    )
+}
+
+
+def get_scenarios(name: str) -> list[Scenario]:
+    """One scenario by name, or all of them for 'all'."""
+    if name == "all":
+        return list(SCENARIOS.values())
+    if name not in SCENARIOS:
+        raise DogError(f"unknown scenario {name!r}; known: all, {', '.join(SCENARIOS)}")
+    return [SCENARIOS[name]]

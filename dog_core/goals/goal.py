@@ -1,0 +1,185 @@
+"""A Goal is a weighted sum of terms (the paper's hybrid goal), built from one text spec.
+
+Grammar (the same on the command line and in the UI), terms separated by `;`:
+
+    reach:x=4,y=4[,at=any][,w=2]     goal as state (any subset of dims; at=any: closest step)
+    partial:x=5                      some dims to values, the rest free
+    path_length:sign=1               +1 stay close, -1 move far (also: stay_close, move_far)
+    direction:dx=1,dy=-1             head towards a direction
+    avoid:circle,cx=3,cy=3,r=0.6[,form=paper][,w=5]     keep out of a region (also box,x0=..)
+    follow:path=1 1|3 3|5 1          stay near a polyline
+    maximize:vx / minimize:z         push one dim's mean up or down
+    expr:mean(x) - 0.5*y[-1][,w=..]  any checked expression of the named dims
+
+`w=` sets a term's weight (default 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from dog_core.errors import DogError
+from dog_core.goals.terms import (
+    Avoid,
+    Direction,
+    Expr,
+    Extremize,
+    Follow,
+    GoalTerm,
+    Partial,
+    PathLength,
+    Reach,
+)
+from dog_core.shapes import parse_shape
+
+Tensor = torch.Tensor
+KINDS = (
+    "reach",
+    "partial",
+    "path_length",
+    "stay_close",
+    "move_far",
+    "direction",
+    "avoid",
+    "follow",
+    "maximize",
+    "minimize",
+    "expr",
+)
+
+
+@dataclass
+class Goal:
+    """Terms with weights; energy = sum of weight * term energy."""
+
+    terms: list[GoalTerm]
+
+    @property
+    def names(self) -> list[str]:
+        """One unique name per term: its kind, numbered when repeated (avoid, avoid#2)."""
+        seen: dict[str, int] = {}
+        out = []
+        for t in self.terms:
+            kind = t.to_spec().split(":", 1)[0]
+            seen[kind] = seen.get(kind, 0) + 1
+            out.append(kind if seen[kind] == 1 else f"{kind}#{seen[kind]}")
+        return out
+
+    @property
+    def needs_history(self) -> bool:
+        return any(t.needs_history for t in self.terms)
+
+    def term_energies(self, traj: Tensor, history: Tensor | None = None) -> dict[str, Tensor]:
+        """Each term's unweighted energy [B]."""
+        return {name: t.energy(traj, history) for name, t in zip(self.names, self.terms)}
+
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        """The weighted total [B] (zeros for an empty goal)."""
+        total = torch.zeros(traj.shape[0], dtype=traj.dtype)
+        for t in self.terms:
+            if t.weight != 0.0:
+                total = total + t.weight * t.energy(traj, history)
+        return total
+
+    def to_spec(self) -> str:
+        return " ; ".join(t.to_spec() for t in self.terms)
+
+
+def _fields(kind: str, body: str) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for part in (p.strip() for p in body.split(",")):
+        if not part:
+            continue
+        key, sep, value = part.partition("=")
+        if not sep or not key.strip():
+            raise DogError(f"goal term {kind!r}: field {part!r} is not of the form name=value")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def _number(kind: str, key: str, value: str) -> float:
+    try:
+        v = float(value)
+    except ValueError:
+        raise DogError(f"goal term {kind!r}: {key}={value!r} is not a number") from None
+    if v != v or v in (float("inf"), float("-inf")):
+        raise DogError(f"goal term {kind!r}: {key}={value!r} is not finite")
+    return v
+
+
+def _check_keys(kind: str, fields: dict[str, str], allowed: set[str]) -> None:
+    extra = sorted(set(fields) - allowed)
+    if extra:
+        raise DogError(f"goal term {kind!r}: unknown field {extra[0]!r}; allowed: {', '.join(sorted(allowed))}")
+
+
+def parse_term(text: str, dims: tuple[str, ...]) -> GoalTerm:
+    """One `kind:fields` term."""
+    kind, _, body = text.strip().partition(":")
+    kind = kind.strip().lower()
+    if kind not in KINDS:
+        raise DogError(f"unknown goal term {kind!r}; known: {', '.join(KINDS)}")
+    if kind == "expr":
+        expr, weight = body, 1.0
+        head, sep, tail = body.rpartition(",")
+        if sep and tail.strip().startswith("w=") and "=" not in tail.strip()[2:]:
+            expr, weight = head, _number(kind, "w", tail.strip()[2:])
+        return Expr(text=expr.strip(), dims=dims, weight=weight)
+    if kind in ("maximize", "minimize"):
+        parts = [p.strip() for p in body.split(",") if p.strip()]
+        if not parts or "=" in parts[0]:
+            raise DogError(f"goal term {kind!r} needs a dim name, e.g. {kind}:vx")
+        fields = _fields(kind, ",".join(parts[1:]))
+        _check_keys(kind, fields, {"w"})
+        weight = _number(kind, "w", fields["w"]) if "w" in fields else 1.0
+        return Extremize(dim=parts[0], sign=-1.0 if kind == "maximize" else 1.0, dims=dims, weight=weight)
+    if kind == "avoid":
+        parts = [p.strip() for p in body.split(",") if p.strip()]
+        shape_parts = [p for p in parts if p.partition("=")[0].strip() not in ("w", "form", "margin")]
+        fields = _fields(kind, ",".join(p for p in parts if p not in shape_parts))
+        shape = parse_shape(",".join(shape_parts))
+        return Avoid(
+            shape=shape,
+            form=fields.get("form", "smooth"),
+            margin=_number(kind, "margin", fields["margin"]) if "margin" in fields else 0.1,
+            dims=dims,
+            weight=_number(kind, "w", fields["w"]) if "w" in fields else 1.0,
+        )
+    fields = _fields(kind, body)
+    weight = _number(kind, "w", fields.pop("w")) if "w" in fields else 1.0
+    if kind in ("reach", "partial"):
+        at = fields.pop("at", "end")
+        targets = {k: _number(kind, k, v) for k, v in fields.items()}
+        cls = Reach if kind == "reach" else Partial
+        return cls(targets=targets, at=at, dims=dims, weight=weight)
+    if kind in ("path_length", "stay_close", "move_far"):
+        _check_keys(kind, fields, {"sign"} if kind == "path_length" else set())
+        sign = {"stay_close": 1.0, "move_far": -1.0}.get(kind)
+        if sign is None:
+            sign = _number(kind, "sign", fields.get("sign", "1"))
+        return PathLength(sign=sign, dims=dims, weight=weight)
+    if kind == "direction":
+        _check_keys(kind, fields, {"dx", "dy"})
+        return Direction(
+            dx=_number(kind, "dx", fields.get("dx", "0")),
+            dy=_number(kind, "dy", fields.get("dy", "0")),
+            dims=dims,
+            weight=weight,
+        )
+    # follow
+    _check_keys(kind, fields, {"path"})
+    points = []
+    for chunk in fields.get("path", "").split("|"):
+        xy = chunk.split()
+        if len(xy) != 2:
+            raise DogError(f"goal term 'follow': point {chunk!r} must be two numbers 'x y'")
+        points.append((_number(kind, "path", xy[0]), _number(kind, "path", xy[1])))
+    return Follow(path=tuple(points), dims=dims, weight=weight)
+
+
+def parse_goal(spec: str, dims: tuple[str, ...]) -> Goal:
+    """A Goal from the text spec; an empty spec is the empty (unguided) goal."""
+    parts = [p for p in (s.strip() for s in spec.split(";")) if p]
+    return Goal([parse_term(p, dims) for p in parts])

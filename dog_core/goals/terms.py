@@ -1,0 +1,286 @@
+"""Goal terms: differentiable energies of a plan batch [B, H, D] in physical units, lower is better.
+
+Each term has a spec keyword (`kind`), a weight with slider bounds declared beside it (the way
+MuJoCo MPC names its cost terms), its parameters, and `energy(traj, history=None) -> [B]`. Terms
+name state dims (`x`, `vx`), resolved against the scene's state layout when built.
+The paper's goal table maps to: goal as state -> `reach`; partial goal -> `partial`; relative goal
+-> `path_length` (sign +1 stay close, -1 move far); non-specific goal -> `direction`,
+`maximize`/`minimize`; zero-shot new environment -> `avoid`; sequence goal -> `follow`;
+anything else -> `expr`.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import torch
+
+from dog_core.errors import DogError
+from dog_core.shapes import Box, Circle, Shape
+
+Tensor = torch.Tensor
+
+
+def _index(dims: tuple[str, ...], name: str) -> int:
+    if name not in dims:
+        raise DogError(f"goal names state dim {name!r}, which this scene lacks; dims: {', '.join(dims)}")
+    return dims.index(name)
+
+
+@dataclass
+class GoalTerm(ABC):
+    """Base: a named, weighted energy. Subclasses set `kind` and implement `energy`."""
+
+    kind: ClassVar[str] = ""
+    weight_bounds: ClassVar[tuple[float, float]] = (0.0, 10.0)
+    needs_history: ClassVar[bool] = False
+    dims: tuple[str, ...] = field(repr=False, kw_only=True)
+    weight: float = field(default=1.0, kw_only=True)
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.weight):
+            raise DogError(f"{self.kind}: weight must be finite, got {self.weight}")
+
+    @abstractmethod
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        """Energies [B] of plans `traj` [B, H, D]; `history` [T, D] is the executed path so far."""
+
+    @abstractmethod
+    def params_spec(self) -> str:
+        """The term's parameters in the spec grammar (without kind and weight)."""
+
+    def to_spec(self) -> str:
+        params = self.params_spec()
+        w = "" if self.weight == 1.0 else f"w={self.weight:g}"
+        body = ",".join(p for p in (params, w) if p)
+        return f"{self.kind}:{body}" if body else self.kind
+
+
+@dataclass
+class Reach(GoalTerm):
+    """Squared distance of the named dims to their targets: at the plan's end, or its closest step."""
+
+    kind: ClassVar[str] = "reach"
+    targets: dict[str, float] = field(default_factory=dict)
+    at: str = "end"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.targets:
+            raise DogError(f"{self.kind} needs at least one dim=value, e.g. {self.kind}:x=4,y=4")
+        if self.at not in ("end", "any"):
+            raise DogError(f"{self.kind}: at must be 'end' or 'any', got {self.at!r}")
+        self._idx = [_index(self.dims, d) for d in self.targets]
+        self._val = torch.tensor(list(self.targets.values()), dtype=torch.float32)
+
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        sq = ((traj[..., self._idx] - self._val.to(traj.dtype)) ** 2).sum(-1)  # [B, H]
+        return sq[:, -1] if self.at == "end" else sq.min(dim=1).values
+
+    def params_spec(self) -> str:
+        s = ",".join(f"{k}={v:g}" for k, v in self.targets.items())
+        return s + ("" if self.at == "end" else f",at={self.at}")
+
+
+@dataclass
+class Partial(Reach):
+    """Some dims to values, the rest free (the paper's partial goal, e.g. x -> 5 whatever y is)."""
+
+    kind: ClassVar[str] = "partial"
+
+
+@dataclass
+class PathLength(GoalTerm):
+    """sign * the path length of the xy trace (history included): +1 stays close, -1 moves far."""
+
+    kind: ClassVar[str] = "path_length"
+    needs_history: ClassVar[bool] = True
+    sign: float = 1.0
+    x: str = "x"
+    y: str = "y"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.sign not in (1.0, -1.0):
+            raise DogError(f"path_length: sign must be 1 (stay close) or -1 (move far), got {self.sign:g}")
+        self._idx = [_index(self.dims, self.x), _index(self.dims, self.y)]
+
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        xy = traj[..., self._idx]
+        step = torch.sqrt(((xy[:, 1:] - xy[:, :-1]) ** 2).sum(-1) + 1e-9).sum(1)
+        if history is not None and history.shape[-2] > 1:  # [T, D] shared or [B, T, D] per plan
+            h = history[..., self._idx].to(traj.dtype)
+            step = step + torch.sqrt(((h[..., 1:, :] - h[..., :-1, :]) ** 2).sum(-1) + 1e-9).sum(-1)
+        return self.sign * step
+
+    def params_spec(self) -> str:
+        return f"sign={self.sign:g}"
+
+
+@dataclass
+class Direction(GoalTerm):
+    """Minus the displacement from plan start to end along a direction (e.g. right-bottom)."""
+
+    kind: ClassVar[str] = "direction"
+    dx: float = 1.0
+    dy: float = 0.0
+    x: str = "x"
+    y: str = "y"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        n = math.hypot(self.dx, self.dy)
+        if not n > 0 or not math.isfinite(n):
+            raise DogError(f"direction needs a non-zero finite (dx, dy), got ({self.dx}, {self.dy})")
+        self._u = torch.tensor([self.dx / n, self.dy / n], dtype=torch.float32)
+        self._idx = [_index(self.dims, self.x), _index(self.dims, self.y)]
+
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        xy = traj[..., self._idx]
+        return -((xy[:, -1] - xy[:, 0]) * self._u.to(traj.dtype)).sum(-1)
+
+    def params_spec(self) -> str:
+        return f"dx={self.dx:g},dy={self.dy:g}"
+
+
+@dataclass
+class Avoid(GoalTerm):
+    """Keep the plan out of a circle or box, summed over plan steps.
+
+    form=paper: the paper's -|x - x0| I(|x - x0| < sigma), sigma the circle's radius (for a box,
+    the distance from its centre while inside it): a push outwards, zero outside.
+    form=smooth (default): relu(margin - signed distance)^2, margin 0.1 (the ball's radius),
+    which also keeps the ball's body clear of the region.
+    """
+
+    kind: ClassVar[str] = "avoid"
+    weight_bounds: ClassVar[tuple[float, float]] = (0.0, 50.0)
+    shape: Shape | None = None
+    form: str = "smooth"
+    margin: float = 0.1
+    x: str = "x"
+    y: str = "y"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.shape is None:
+            raise DogError("avoid needs a shape, e.g. avoid:circle,cx=3,cy=3,r=0.6")
+        if self.form not in ("smooth", "paper"):
+            raise DogError(f"avoid: form must be 'smooth' or 'paper', got {self.form!r}")
+        self._idx = [_index(self.dims, self.x), _index(self.dims, self.y)]
+
+    def signed_distance(self, xy: Tensor) -> Tensor:
+        s = self.shape
+        if isinstance(s, Circle):
+            return torch.sqrt(((xy - torch.tensor([s.cx, s.cy], dtype=xy.dtype)) ** 2).sum(-1) + 1e-12) - s.r
+        c = torch.tensor([(s.x0 + s.x1) / 2, (s.y0 + s.y1) / 2], dtype=xy.dtype)
+        h = torch.tensor([(s.x1 - s.x0) / 2, (s.y1 - s.y0) / 2], dtype=xy.dtype)
+        q = (xy - c).abs() - h
+        outside = torch.sqrt((q.clamp(min=0) ** 2).sum(-1) + 1e-12) * (q.max(-1).values > 0)
+        return outside + q.max(-1).values.clamp(max=0)
+
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        xy = traj[..., self._idx]
+        sd = self.signed_distance(xy)
+        if self.form == "smooth":
+            return (torch.relu(self.margin - sd) ** 2).sum(1)
+        s = self.shape
+        centre = (s.cx, s.cy) if isinstance(s, Circle) else ((s.x0 + s.x1) / 2, (s.y0 + s.y1) / 2)
+        dist = torch.sqrt(((xy - torch.tensor(centre, dtype=xy.dtype)) ** 2).sum(-1) + 1e-12)
+        return (-dist * (sd < 0)).sum(1)
+
+    def params_spec(self) -> str:
+        extra = "" if self.form == "smooth" else f",form={self.form}"
+        return self.shape.to_spec() + extra
+
+
+@dataclass
+class Follow(GoalTerm):
+    """Mean squared distance of plan positions to a polyline (the paper's sequence goal)."""
+
+    kind: ClassVar[str] = "follow"
+    path: tuple[tuple[float, float], ...] = ()
+    x: str = "x"
+    y: str = "y"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if len(self.path) < 1:
+            raise DogError("follow needs at least one point, e.g. follow:path=1 1|3 3|5 1")
+        self._idx = [_index(self.dims, self.x), _index(self.dims, self.y)]
+        pts = torch.tensor(self.path, dtype=torch.float32)
+        self._a = pts if len(pts) == 1 else pts[:-1]
+        self._b = pts if len(pts) == 1 else pts[1:]
+
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        xy = traj[..., self._idx][:, :, None, :]  # [B, H, 1, 2]
+        a, b = self._a.to(traj.dtype), self._b.to(traj.dtype)
+        ab = b - a
+        t = (((xy - a) * ab).sum(-1) / (ab * ab).sum(-1).clamp(min=1e-12)).clamp(0, 1)
+        nearest = a + t[..., None] * ab
+        return ((xy - nearest) ** 2).sum(-1).min(-1).values.mean(1)
+
+    def params_spec(self) -> str:
+        return "path=" + "|".join(f"{x:g} {y:g}" for x, y in self.path)
+
+
+@dataclass
+class Extremize(GoalTerm):
+    """maximize / minimize the plan's mean of one dim (faster = maximize vx)."""
+
+    kind: ClassVar[str] = "maximize"
+    dim: str = ""
+    sign: float = -1.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self._i = _index(self.dims, self.dim)
+
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        return self.sign * traj[..., self._i].mean(1)
+
+    def to_spec(self) -> str:
+        w = "" if self.weight == 1.0 else f",w={self.weight:g}"
+        return f"{'maximize' if self.sign < 0 else 'minimize'}:{self.dim}{w}"
+
+    def params_spec(self) -> str:
+        return self.dim
+
+
+@dataclass
+class Expr(GoalTerm):
+    """A user-typed expression over the plan's named dims (checked, compiled, never eval'd)."""
+
+    kind: ClassVar[str] = "expr"
+    text: str = ""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        from dog_core.goals.expr import compile_expression
+
+        self._fn: Callable[[Tensor], Tensor] = compile_expression(self.text, self.dims)
+
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        return self._fn(traj)
+
+    def params_spec(self) -> str:
+        return self.text
+
+
+__all__ = [
+    "Avoid",
+    "Box",
+    "Circle",
+    "Direction",
+    "Expr",
+    "Extremize",
+    "Follow",
+    "GoalTerm",
+    "PathLength",
+    "Partial",
+    "Reach",
+]

@@ -1,0 +1,1 @@
+"""Networks and their checkpoints: temporal U-Net, diffusion, normaliser, executor."""

@@ -1,0 +1,103 @@
+"""Executors: turn the current state s and a waypoint s' into an action.
+
+`MLPExecutor` is the paper's HER-style p_phi(a | s, s'), trained by regression on offline
+(s, a, s') with s' taken Δ ~ Uniform(1..T_a) steps after s (Decision Diffuser's inverse dynamics
+is Δ = 1). `PDController` is the point mass's hand-written alternative: a PD law on the waypoint's
+position and velocity, D4RL's gains by default, so the two can be compared.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from dog_core.errors import DogError
+from dog_core.models.normalizer import LimitsNormalizer
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    """Sizes of the executor MLP and the reach of its training pairs."""
+
+    state_dim: int = 4
+    action_dim: int = 2
+    hidden: int = 256
+    layers: int = 3
+    max_delta: int = 2
+    """T_a: s' lies 1..T_a env steps after s in training."""
+
+    def __post_init__(self) -> None:
+        if min(self.state_dim, self.action_dim, self.hidden, self.layers, self.max_delta) < 1:
+            raise DogError(f"invalid executor sizes: {self}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class MLPExecutor(nn.Module):
+    """a = MLP(normalised s, normalised s'), clipped to [-1, 1] when acting."""
+
+    def __init__(self, config: ExecutorConfig) -> None:
+        super().__init__()
+        self.config = config
+        dims = [2 * config.state_dim] + [config.hidden] * config.layers
+        layers: list[nn.Module] = []
+        for d_in, d_out in zip(dims[:-1], dims[1:]):
+            layers += [nn.Linear(d_in, d_out), nn.Mish()]
+        layers.append(nn.Linear(dims[-1], config.action_dim))
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, s: torch.Tensor, s_next: torch.Tensor) -> torch.Tensor:
+        """Both inputs normalised, [B, D]; returns unclipped actions [B, A]."""
+        return self.net(torch.cat([s, s_next], dim=-1))
+
+
+class LearnedExecutor:
+    """The trained MLP with its normaliser: physical states in, clipped actions out."""
+
+    def __init__(self, model: MLPExecutor, normalizer: LimitsNormalizer) -> None:
+        self.model = model.eval()
+        self.normalizer = normalizer
+
+    @property
+    def config(self) -> ExecutorConfig:
+        return self.model.config
+
+    @torch.no_grad()
+    def act(self, state: torch.Tensor, waypoint: torch.Tensor) -> torch.Tensor:
+        s = self.normalizer.normalize(state.float())
+        w = self.normalizer.normalize(waypoint.float())
+        return self.model(s, w).clamp(-1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class PDController:
+    """a = kp (p' - p) + kd (v' - v), clipped; D4RL's maze2d gains (10, 1) by default."""
+
+    kp: float = 10.0
+    kd: float = 1.0
+
+    def act(self, state: torch.Tensor, waypoint: torch.Tensor) -> torch.Tensor:
+        a = self.kp * (waypoint[..., :2] - state[..., :2]) + self.kd * (waypoint[..., 2:4] - state[..., 2:4])
+        return a.clamp(-1.0, 1.0)
+
+
+def load_executor(directory: str | Path, hint: str = "") -> LearnedExecutor:
+    """The trained executor in `directory/executor.safetensors/.json`."""
+    from dog_core.models.checkpoint import load_checkpoint, load_into
+
+    tensors, meta = load_checkpoint(directory, "executor", hint=hint)
+    meta_path = Path(directory) / "executor.json"
+    if meta.get("kind") != "executor":
+        raise DogError(f"{meta_path} is not an executor checkpoint (kind={meta.get('kind')!r})")
+    try:
+        config = ExecutorConfig(**meta["executor"])
+        normalizer = LimitsNormalizer.from_dict(meta["normalizer"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise DogError(f"{meta_path} is missing or has a bad field: {e}") from None
+    model = MLPExecutor(config)
+    load_into(model, tensors, Path(directory) / "executor.safetensors")
+    return LearnedExecutor(model, normalizer)

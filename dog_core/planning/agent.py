@@ -1,0 +1,141 @@
+"""The closed-loop agent (the paper's Algorithm 1) over a batch of episodes run in lockstep.
+
+Every `replan_every` env steps (and at once after `set_goal`) one batched guided-sampling call
+plans for all live episodes; between replans each episode heads for the plan state due
+(`lookahead` plan steps past the elapsed time) through the executor or the PD controller;
+MuJoCo steps every episode. Goals that need the history get the executed states so far.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import torch
+
+from dog_core.envs.point_maze import PointMazeEnv
+from dog_core.errors import DogError
+from dog_core.goals.goal import Goal
+from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
+from dog_core.planning.planner import DiffusionPlanner
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """How the agent replans and picks waypoints."""
+
+    replan_every: int = 8
+    """Env steps between replans."""
+    lookahead: int = 1
+    """Plan steps past the one due that the waypoint is taken from."""
+    max_steps: int = 300
+
+    def __post_init__(self) -> None:
+        if self.replan_every < 1 or self.lookahead < 0 or self.max_steps < 1:
+            raise DogError(f"need replan_every >= 1, lookahead >= 0, max_steps >= 1: {self}")
+
+
+@dataclass
+class Rollout:
+    """What a batch of episodes did: states [E, T+1, D] (NaN after an episode ends), and more."""
+
+    states: np.ndarray
+    actions: np.ndarray  # [E, T, A]
+    done_step: np.ndarray  # [E] env steps taken (max_steps if never done)
+    obstacle_contact: np.ndarray  # [E] any contact with an added obstacle
+    plan_seconds: list[float] = field(default_factory=list)
+    plans: list[Plan] = field(default_factory=list)
+
+
+class Agent:
+    """Plans with a guided diffusion planner and acts with an executor, for E episodes at once."""
+
+    def __init__(
+        self,
+        planner: DiffusionPlanner,
+        executor,
+        env: PointMazeEnv,
+        goal: Goal,
+        settings: SamplerSettings,
+        config: AgentConfig = AgentConfig(),
+    ) -> None:
+        self.planner, self.executor, self.env = planner, executor, env
+        self.goal, self.settings, self.config = goal, settings, config
+        self._goal_changed = True
+
+    def set_goal(self, goal: Goal) -> None:
+        """Accept a new goal; the next step replans with it."""
+        self.goal = goal
+        self._goal_changed = True
+
+    def run(
+        self,
+        starts: np.ndarray,
+        seed: int = 0,
+        done_fn: Callable[[np.ndarray], np.ndarray] | None = None,
+        keep_plans: bool = False,
+    ) -> Rollout:
+        """Run episodes from `starts` [E, 2 or 4] until `done_fn(states [E, D]) -> bool [E]` or max_steps."""
+        starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
+        n_ep, cfg = len(starts), self.config
+        datas = []
+        for s in starts:
+            self.env.reset(options={"start": s})  # validates each start against walls and obstacles
+            d = mujoco.MjData(self.env.model)
+            d.qpos[:] = s[:2]
+            d.qvel[:] = s[2:4] if len(s) == 4 else 0.0
+            mujoco.mj_forward(self.env.model, d)
+            datas.append(d)
+        dim = self.planner.state_dim
+        states = np.full((n_ep, cfg.max_steps + 1, dim), np.nan, dtype=np.float32)
+        actions = np.full((n_ep, cfg.max_steps, 2), np.nan, dtype=np.float32)
+        alive = np.ones(n_ep, dtype=bool)
+        done_step = np.full(n_ep, cfg.max_steps)
+        contact = np.zeros(n_ep, dtype=bool)
+        obstacle_geoms = self.env._obstacle_geoms
+        particle = self.env._particle_geom
+        rollout = Rollout(states, actions, done_step, contact)
+
+        def current() -> np.ndarray:
+            return np.array([[d.qpos[0], d.qpos[1], d.qvel[0], d.qvel[1]] for d in datas], dtype=np.float32)
+
+        states[:, 0] = current()
+        plan_start, chosen = 0, None
+        own = self.env.data
+        try:
+            for t in range(cfg.max_steps):
+                now = current()
+                if done_fn is not None:
+                    finished = alive & done_fn(now)
+                    done_step[finished] = t
+                    alive &= ~finished
+                if not alive.any():
+                    break
+                if chosen is None or self._goal_changed or t - plan_start >= cfg.replan_every:
+                    history = None
+                    if self.goal.needs_history:
+                        history = torch.from_numpy(np.nan_to_num(states[:, : t + 1]))
+                    plan = sample_plans(self.planner, self.goal, now, self.settings, seed=seed + t, history=history)
+                    rollout.plan_seconds.append(plan.seconds)
+                    if keep_plans:
+                        rollout.plans.append(plan)
+                    chosen, plan_start, self._goal_changed = plan.best(), t, False
+                due = (t - plan_start) // self.planner.stride + 1 + cfg.lookahead
+                waypoint = chosen[:, min(due, self.planner.horizon - 1)]
+                act = self.executor.act(torch.from_numpy(now), torch.from_numpy(waypoint.astype(np.float32)))
+                act = act.numpy().astype(np.float64)
+                for e in np.nonzero(alive)[0]:
+                    self.env.data = datas[e]
+                    self.env.advance(float(act[e, 0]), float(act[e, 1]))
+                    d = datas[e]
+                    for c in range(d.ncon):
+                        g1, g2 = d.contact[c].geom1, d.contact[c].geom2
+                        if particle in (g1, g2) and (g1 in obstacle_geoms or g2 in obstacle_geoms):
+                            contact[e] = True
+                actions[alive, t] = act[alive]
+                states[alive, t + 1] = current()[alive]
+        finally:
+            self.env.data = own
+        return rollout

@@ -1,0 +1,185 @@
+"""Guided sampling (the paper's Eq. reverse_guide): training-free steering of the planner by a goal.
+
+At reverse step n the denoiser gives x0_hat(x_n); the goal's energy g(unnormalise(x0_hat)) is
+differentiated with respect to x_n through the network (DPS/FreeDoM style), and
+x_{n-1} = step(x_n, x0_hat) - scale * grad; then plan step 0 is inpainted again. Options, all in
+`SamplerSettings`: the scale; how the gradient is normalised (raw, per-sample unit norm, or
+per-waypoint clipping); guiding only the last fraction of the steps; repeated guide iterations
+per step; DDIM with fewer steps; and a cheap variant whose gradient is taken on x0_hat without
+back-propagating through the network. Returns the whole distribution with every term's energy.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from dog_core.errors import DogError
+from dog_core.goals.goal import Goal
+from dog_core.planning.planner import DiffusionPlanner
+
+GRAD_NORMS = ("raw", "unit", "clip")
+
+
+@dataclass(frozen=True)
+class SamplerSettings:
+    """Everything that shapes one guided sample; shared by the CLI, the UI and the benchmarks."""
+
+    samples: int = 64
+    """Plans per start state."""
+    method: str = "ddpm"
+    """'ddpm' (all steps) or 'ddim' (`steps` of them)."""
+    steps: int | None = None
+    scale: float = 1.0
+    """Guidance scale eta, in normalised units per unit of energy gradient."""
+    grad_norm: str = "unit"
+    """'raw'; 'unit': each sample's gradient scaled to unit RMS per state; 'clip': per-waypoint norm <= clip."""
+    clip: float = 1.0
+    guide_fraction: float = 1.0
+    """Guide only the last fraction of the reverse steps (1.0: all of them)."""
+    guide_iters: int = 1
+    """Gradient steps per reverse step."""
+    through_model: bool = True
+    """False: the cheap variant, gradient of g on x0_hat without back-propagating through the network."""
+
+    def __post_init__(self) -> None:
+        if self.samples < 1:
+            raise DogError(f"samples must be >= 1, got {self.samples}")
+        if self.method not in ("ddpm", "ddim"):
+            raise DogError(f"method must be 'ddpm' or 'ddim', got {self.method!r}")
+        if self.grad_norm not in GRAD_NORMS:
+            raise DogError(f"grad_norm must be one of {GRAD_NORMS}, got {self.grad_norm!r}")
+        if not (0.0 <= self.guide_fraction <= 1.0):
+            raise DogError(f"guide_fraction must be in [0, 1], got {self.guide_fraction}")
+        if self.guide_iters < 1 or not (self.scale >= 0) or not (self.clip > 0):
+            raise DogError(f"need guide_iters >= 1, scale >= 0 and clip > 0: {self}")
+
+
+@dataclass
+class Plan:
+    """A sampled distribution: plans [E, N, H, D] (physical), energies, the chosen plan per start."""
+
+    plans: np.ndarray
+    energy: np.ndarray  # [E, N] weighted total (inf where invalid)
+    terms: dict[str, np.ndarray]  # name -> [E, N] unweighted
+    valid: np.ndarray  # [E, N] False where the goal gave a non-finite energy or gradient
+    chosen: np.ndarray  # [E] index of the lowest-energy valid plan
+    seconds: float
+    dims: tuple[str, ...] = field(default=())
+
+    def best(self) -> np.ndarray:
+        """The chosen plan of each start, [E, H, D]."""
+        return self.plans[np.arange(len(self.chosen)), self.chosen]
+
+
+def _normalise_grad(grad: torch.Tensor, settings: SamplerSettings) -> torch.Tensor:
+    if settings.grad_norm == "raw":
+        return grad
+    if settings.grad_norm == "unit":
+        rms = grad.pow(2).mean(dim=(1, 2), keepdim=True).sqrt()
+        return grad / rms.clamp(min=1e-12) * (rms > 0)
+    norms = grad.norm(dim=-1, keepdim=True)
+    return grad * (settings.clip / norms.clamp(min=settings.clip))
+
+
+def sample_plans(
+    planner: DiffusionPlanner,
+    goal: Goal,
+    starts: np.ndarray,
+    settings: SamplerSettings,
+    seed: int | None = 0,
+    history: torch.Tensor | None = None,
+) -> Plan:
+    """Guided plans from each start state in `starts` [E, D] (or [D]), `settings.samples` each.
+
+    `history` is the executed path so far, [T, D] shared or [E, T, D] per start, for goals
+    that need it (path length).
+    """
+    t0 = time.perf_counter()
+    s = np.atleast_2d(np.asarray(starts, dtype=np.float32))
+    if s.shape[1] == 2 and planner.state_dim == 4:
+        s = np.concatenate([s, np.zeros((len(s), 2), np.float32)], axis=1)
+    if s.shape[1] != planner.state_dim or not np.isfinite(s).all():
+        raise DogError(f"start states must be {planner.state_dim} finite numbers each, got shape {s.shape}")
+    n_starts, n = len(s), settings.samples
+    diffusion, model, norm = planner.diffusion, planner.model, planner.normalizer
+    gen = torch.Generator().manual_seed(seed) if seed is not None else None
+    cond = norm.normalize(torch.from_numpy(s)).repeat_interleave(n, dim=0)
+    schedule = diffusion.timesteps(settings.method, settings.steps)
+    n_guided = int(round(settings.guide_fraction * len(schedule)))
+    guided_from = len(schedule) - n_guided
+    guide = settings.scale > 0 and goal.terms and n_guided > 0
+    bad = torch.zeros(len(cond), dtype=torch.bool)
+    if history is not None and history.dim() == 3:  # one history per start: repeat it per sample
+        if len(history) != n_starts:
+            raise DogError(f"history holds {len(history)} episodes for {n_starts} start states")
+        history = history.repeat_interleave(n, dim=0)
+
+    def denoise(x_n: torch.Tensor, t: int, guided: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """x0_hat(x_n) with step 0 inpainted, and (if guided) the normalised energy gradient."""
+        nonlocal bad
+        with torch.enable_grad():
+            x_in = x_n.detach().requires_grad_(guided and settings.through_model)
+            x0 = diffusion.x0_hat(model, x_in, t)
+            if diffusion.config.clip_denoised:
+                x0 = x0.clamp(-1.0, 1.0)
+            x0 = torch.cat([cond[:, None], x0[:, 1:]], dim=1)
+            if not guided:
+                return x0.detach(), None
+            if not settings.through_model:
+                x0 = x0.detach().requires_grad_(True)
+            energy = goal.energy(norm.unnormalize(x0), history)
+            finite = torch.isfinite(energy)
+            (grad,) = torch.autograd.grad(
+                torch.where(finite, energy, 0.0).sum(), x_in if settings.through_model else x0
+            )
+        finite &= torch.isfinite(grad).all(dim=(1, 2))
+        bad |= ~finite
+        grad = _normalise_grad(torch.where(finite[:, None, None], grad, 0.0), settings)
+        grad[:, 0] = 0.0
+        return x0.detach(), grad
+
+    x = torch.randn((len(cond), planner.horizon, planner.state_dim), generator=gen)
+    x[:, 0] = cond
+    for k, t in enumerate(schedule):
+        guided = bool(guide) and k >= guided_from
+        # Repeated iterations: the first guide_iters - 1 gradient steps refine x_n in place,
+        # the last goes with the reverse step.
+        for _ in range(settings.guide_iters - 1 if guided else 0):
+            _, grad = denoise(x, t, True)
+            x = x - settings.scale * grad
+            x[:, 0] = cond
+        x0, grad = denoise(x, t, guided)
+        if settings.method == "ddpm":
+            x = diffusion.ddpm_step(x, x0, t, gen)
+        else:
+            x = diffusion.ddim_step(x, x0, t, schedule[k + 1] if k + 1 < len(schedule) else -1)
+        if grad is not None:
+            x = x - settings.scale * grad
+        x[:, 0] = cond
+
+    phys = norm.unnormalize(x.clamp(-1.0, 1.0) if diffusion.config.clip_denoised else x)
+    phys[:, 0] = torch.from_numpy(s).repeat_interleave(n, dim=0)
+    with torch.no_grad():
+        terms = goal.term_energies(phys, history) if goal.terms else {}
+        total = goal.energy(phys, history)
+    bad |= ~torch.isfinite(total)
+    if bool(bad.all()):
+        raise DogError("the goal's energy or gradient is not finite for any plan (NaN/inf everywhere)")
+    total = torch.where(bad, torch.inf, total)
+    shape = (n_starts, n)
+    energy = total.reshape(shape).numpy()
+    valid = ~bad.reshape(shape).numpy()
+    chosen = np.argmin(np.where(valid, energy, np.inf), axis=1)
+    return Plan(
+        plans=phys.reshape(n_starts, n, planner.horizon, planner.state_dim).numpy(),
+        energy=energy,
+        terms={k: v.reshape(shape).numpy() for k, v in terms.items()},
+        valid=valid,
+        chosen=chosen,
+        seconds=time.perf_counter() - t0,
+        dims=planner.state_dims,
+    )

@@ -1,0 +1,1 @@
+"""Training the planner and the executor."""

@@ -1,0 +1,130 @@
+"""Train the planner (temporal U-Net diffusion) and the executor (MLP) of one scene.
+
+`python -m dog_core train --scene maze2d-open --dataset-id ID --out DIR` calls `train_scene`,
+which fits the normaliser on the dataset, then trains each network with `train_loop`. The
+default sizes are the shipped model's, chosen for a 2-core CPU (README: "The planner").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dog_core.data.loader import OfflineDataset
+from dog_core.data.windows import ExecutorSamples, FlatEpisodes, PlannerWindows
+from dog_core.errors import DogError
+from dog_core.models.diffusion import DiffusionConfig, GaussianDiffusion
+from dog_core.models.executor import ExecutorConfig, MLPExecutor
+from dog_core.models.normalizer import LimitsNormalizer
+from dog_core.models.unet import TemporalUnet, UnetConfig
+from dog_core.scenes import Scene
+from dog_core.training.loop import LoopConfig, LoopResult, train_loop
+
+
+@dataclass(frozen=True)
+class PlannerTrainConfig:
+    """The planner: network, schedule, plan shape and optimisation."""
+
+    unet: UnetConfig = field(default_factory=lambda: UnetConfig(dim=16, dim_mults=(1, 2, 4)))
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    horizon: int = 64
+    """H: states per plan, plan step 0 being the current state."""
+    stride: int = 2
+    """k: env steps per plan step, so a plan looks (H - 1) * k env steps ahead."""
+    loop: LoopConfig = field(default_factory=lambda: LoopConfig(steps=12_000, batch_size=128, lr=2e-4))
+
+    def __post_init__(self) -> None:
+        if self.horizon % self.unet.horizon_multiple or self.horizon < 2:
+            raise DogError(f"horizon must be a multiple of {self.unet.horizon_multiple} and >= 2, got {self.horizon}")
+        if self.stride < 1:
+            raise DogError(f"stride must be >= 1, got {self.stride}")
+
+
+@dataclass(frozen=True)
+class ExecutorTrainConfig:
+    """The executor: MLP sizes, T_a, and optimisation."""
+
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    loop: LoopConfig = field(default_factory=lambda: LoopConfig(steps=20_000, batch_size=512, lr=1e-3, save_every=5000))
+
+
+def _data_meta(scene: Scene, dataset: OfflineDataset, normalizer: LimitsNormalizer) -> dict:
+    return {
+        "scene": scene.name,
+        "state_dims": list(scene.state_dims),
+        "action_dims": list(scene.action_dims),
+        "dataset_id": dataset.dataset_id,
+        "dataset_steps": dataset.num_steps,
+        "normalizer": normalizer.to_dict(),
+    }
+
+
+def _check_dataset(scene: Scene, dataset: OfflineDataset) -> None:
+    if dataset.state_dim != scene.state_dim:
+        raise DogError(
+            f"dataset {dataset.dataset_id!r} has {dataset.state_dim}-dim states; scene {scene.name!r} "
+            f"expects {scene.state_dim} ({', '.join(scene.state_dims)})"
+        )
+
+
+def train_planner(
+    scene: Scene, dataset: OfflineDataset, config: PlannerTrainConfig, out_dir: str | Path, progress: bool = True
+) -> LoopResult:
+    """Fit the normaliser, then train the diffusion planner on windows of the dataset."""
+    _check_dataset(scene, dataset)
+    flat = FlatEpisodes.from_dataset(dataset)
+    normalizer = LimitsNormalizer.fit(flat.states)
+    windows = PlannerWindows(flat, config.horizon, config.stride)
+    torch.manual_seed(config.loop.seed)
+    model = TemporalUnet(config.unet)
+    diffusion = GaussianDiffusion(config.diffusion)
+    states = normalizer.normalize(torch.from_numpy(flat.states))
+
+    def loss_fn(net, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
+        which = rng.integers(len(windows), size=config.loop.batch_size)
+        x0 = states[torch.from_numpy(windows.indices(which))]
+        return diffusion.loss(net, x0, generator=gen)
+
+    meta = {
+        "kind": "planner",
+        **_data_meta(scene, dataset, normalizer),
+        "unet": config.unet.to_dict(),
+        "diffusion": config.diffusion.to_dict(),
+        "horizon": config.horizon,
+        "stride": config.stride,
+        "seed": config.loop.seed,
+        "parameters": sum(p.numel() for p in model.parameters()),
+    }
+    return train_loop(model, loss_fn, config.loop, out_dir, "planner", meta, progress=progress)
+
+
+def train_executor(
+    scene: Scene, dataset: OfflineDataset, config: ExecutorTrainConfig, out_dir: str | Path, progress: bool = True
+) -> LoopResult:
+    """Train the HER-style executor on (s, a, s') pairs with Δ ~ Uniform(1..T_a)."""
+    _check_dataset(scene, dataset)
+    flat = FlatEpisodes.from_dataset(dataset)
+    normalizer = LimitsNormalizer.fit(flat.states)
+    ex = config.executor
+    if ex.state_dim != scene.state_dim or ex.action_dim != len(scene.action_dims):
+        raise DogError(f"executor sizes {ex.state_dim}/{ex.action_dim} do not fit scene {scene.name!r}")
+    pairs = ExecutorSamples(flat, ex.max_delta)
+    torch.manual_seed(config.loop.seed)
+    model = MLPExecutor(ex)
+
+    def loss_fn(net, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
+        s, a, s_next, _ = pairs.sample(config.loop.batch_size, rng)
+        s_n = normalizer.normalize(torch.from_numpy(s))
+        s2_n = normalizer.normalize(torch.from_numpy(s_next))
+        return (net(s_n, s2_n) - torch.from_numpy(a)).pow(2).mean()
+
+    meta = {
+        "kind": "executor",
+        **_data_meta(scene, dataset, normalizer),
+        "executor": ex.to_dict(),
+        "seed": config.loop.seed,
+    }
+    return train_loop(model, loss_fn, config.loop, out_dir, "executor", meta, progress=progress)

@@ -1,0 +1,106 @@
+"""The playground's goal state: a list of term rows (spec, weight, enabled), the one source of truth.
+
+Clicks and drawings edit rows (the target is the `reach` row, each drawn obstacle an `avoid` row,
+waypoints the `follow` row); the spec text box shows the enabled rows in the CLI grammar and,
+when edited, replaces the rows. Target, obstacles and path are read back from the rows, so the
+text and the scene can never disagree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from dog_core.goals import Goal, parse_goal
+from dog_core.goals.goal import parse_term
+from dog_core.goals.terms import Avoid, Follow, GoalTerm, Reach
+from dog_core.shapes import Shape
+
+
+@dataclass(frozen=True)
+class TermRow:
+    """One goal term as the UI holds it: its spec without weight, its weight, and whether it is on."""
+
+    spec: str
+    weight: float = 1.0
+    enabled: bool = True
+
+    @property
+    def kind(self) -> str:
+        return self.spec.split(":", 1)[0]
+
+
+def row_of(term: GoalTerm) -> TermRow:
+    weight = term.weight
+    unweighted = replace(term, weight=1.0) if term.weight != 1.0 else term
+    return TermRow(spec=unweighted.to_spec(), weight=weight)
+
+
+def rows_from_spec(spec: str, dims: tuple[str, ...]) -> list[TermRow]:
+    """Rows from a typed spec (raises DogError naming what is wrong)."""
+    return [row_of(t) for t in parse_goal(spec, dims).terms]
+
+
+def build_goal(rows: list[TermRow], dims: tuple[str, ...]) -> Goal:
+    terms = []
+    for row in rows:
+        if row.enabled:
+            term = parse_term(row.spec, dims)
+            terms.append(replace(term, weight=row.weight) if row.weight != term.weight else term)
+    return Goal(terms)
+
+
+def spec_of(rows: list[TermRow], dims: tuple[str, ...]) -> str:
+    return build_goal(rows, dims).to_spec()
+
+
+def target_of(rows: list[TermRow], dims: tuple[str, ...]) -> tuple[float, float] | None:
+    for row in rows:
+        if row.kind == "reach":
+            term = parse_term(row.spec, dims)
+            if isinstance(term, Reach) and {"x", "y"} <= set(term.targets):
+                return term.targets["x"], term.targets["y"]
+    return None
+
+
+def obstacles_of(rows: list[TermRow], dims: tuple[str, ...]) -> list[Shape]:
+    out = []
+    for row in rows:
+        if row.kind == "avoid" and row.enabled:
+            term = parse_term(row.spec, dims)
+            assert isinstance(term, Avoid)
+            out.append(term.shape)
+    return out
+
+
+def path_of(rows: list[TermRow], dims: tuple[str, ...]) -> list[tuple[float, float]]:
+    for row in rows:
+        if row.kind == "follow":
+            term = parse_term(row.spec, dims)
+            assert isinstance(term, Follow)
+            return list(term.path)
+    return []
+
+
+def with_target(rows: list[TermRow], x: float, y: float) -> list[TermRow]:
+    """Set (or add) the reach row's target, keeping its weight."""
+    spec = f"reach:x={x:.3g},y={y:.3g}"
+    for k, row in enumerate(rows):
+        if row.kind == "reach":
+            return rows[:k] + [replace(row, spec=spec, enabled=True)] + rows[k + 1 :]
+    return [TermRow(spec)] + rows
+
+
+def with_obstacle(rows: list[TermRow], shape: Shape, weight: float = 20.0) -> list[TermRow]:
+    return rows + [TermRow(f"avoid:{shape.to_spec()}", weight=weight)]
+
+
+def with_waypoint(rows: list[TermRow], x: float, y: float) -> list[TermRow]:
+    for k, row in enumerate(rows):
+        if row.kind == "follow":
+            spec = f"{row.spec}|{x:.3g} {y:.3g}"
+            return rows[:k] + [replace(row, spec=spec)] + rows[k + 1 :]
+    return rows + [TermRow(f"follow:path={x:.3g} {y:.3g}")]
+
+
+def without_kind(rows: list[TermRow], kind: str) -> list[TermRow]:
+    return [r for r in rows if r.kind != kind]

@@ -1,0 +1,460 @@
+"""One browser tab's session: its goal rows, obstacles, sampler settings, rollout, GUI and scene nodes.
+
+All planning goes through `dog_core` (guided sampling, the agent's executor); this module turns
+clicks and widgets into goal rows and settings and draws what comes back. Planning runs on the
+session's `LatestWins` worker, so the viser callback threads never block and a newer request
+supersedes a pending one. Rollouts run on their own thread at up to real time (one env step per
+0.01 s), replanning in the loop.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+import viser
+
+from dog_core.envs.point_maze import PARTICLE_RADIUS, PointMazeEnv
+from dog_core.errors import DogError
+from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
+from dog_core.models.executor import PDController
+from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
+from dog_core.shapes import Box, Circle
+from playground import goal_rows as gr
+from playground.world_meshes import ray_floor_hit
+
+PLAN_Z = 0.02
+PRESETS = {name: s.goal for name, s in SCENARIOS.items()}
+DT = 0.01
+REACHED = 0.5
+
+
+@dataclass
+class Shared:
+    """What every session uses read-only: the scene, layout, planner and executor (loaded once)."""
+
+    scene: object
+    layout: object
+    planner: object
+    executor: object
+    plan_lock: threading.Lock
+
+
+def energy_colors(energy: np.ndarray) -> np.ndarray:
+    """Per-plan RGB (uint8) from energies: low = yellow, high = purple (viridis)."""
+    import matplotlib
+
+    e = np.where(np.isfinite(energy), energy, np.nan)
+    lo, hi = np.nanmin(e), np.nanmax(e)
+    t = np.zeros_like(e) if not hi > lo else (e - lo) / (hi - lo)
+    rgb = matplotlib.colormaps["viridis"](1.0 - np.nan_to_num(t, nan=1.0))[:, :3]
+    return (rgb * 255).astype(np.uint8)
+
+
+class Session:
+    """Everything one client sees and does."""
+
+    def __init__(self, client: viser.ClientHandle, shared: Shared) -> None:
+        from playground.latest_wins import LatestWins
+
+        self.client, self.shared = client, shared
+        self.dims = shared.planner.state_dims
+        self.lock = threading.RLock()
+        self.rows: list[gr.TermRow] = gr.rows_from_spec("reach:x=5,y=5", self.dims)
+        self.start = np.array([*PAPER_START, 0.0, 0.0], dtype=np.float32)
+        self.state = self.start.copy()
+        self.history: list[np.ndarray] = [self.state.copy()]
+        self.pending_box_corner: tuple[float, float] | None = None
+        self.last_plan: Plan | None = None
+        self.last_latency_ms: float | None = None
+        self.running = False
+        self.sim_time = 0.0
+        self.env = PointMazeEnv(shared.layout)
+        self._rollout_thread: threading.Thread | None = None
+        self._plan_for_rollout: np.ndarray | None = None
+        self._plan_step = 0
+        self._series: dict[str, list[float]] = {"t": []}
+        self._nodes: dict[str, object] = {}
+        self._n_obstacles_drawn = 0
+        self._syncing = False
+        self.worker = LatestWins(f"plan-{client.client_id}", on_error=self.show_error)
+        self._build_gui()
+        self._draw_static()
+        self.refresh()
+
+    # -- GUI ---------------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        gui = self.client.gui
+        with gui.add_folder("Goal"):
+            self.preset = gui.add_dropdown("Preset", ["(custom)", *PRESETS], initial_value="to-destination")
+            self.spec_text = gui.add_text("Spec", initial_value=gr.spec_of(self.rows, self.dims))
+            self.terms_folder = gui.add_folder("Terms")
+        with gui.add_folder("Draw"):
+            self.mode = gui.add_dropdown("Click sets", ["target", "circle", "box", "waypoint"], initial_value="target")
+            self.radius = gui.add_slider("Circle radius", 0.1, 1.5, 0.05, 0.5)
+            self.solid = gui.add_checkbox("Solid obstacles", True)
+            clear = gui.add_button("Clear obstacles")
+            clear_path = gui.add_button("Clear waypoints")
+        with gui.add_folder("Sampler"):
+            self.samples = gui.add_slider("Samples", 4, 256, 4, 32)
+            self.steps = gui.add_slider("Diffusion steps", 2, 100, 1, 10)
+            self.scale = gui.add_slider("Guidance scale", 0.0, 1.0, 0.01, 0.1)
+            self.grad_norm = gui.add_dropdown("Gradient norm", ["unit", "raw", "clip"], initial_value="unit")
+            self.replan = gui.add_slider("Replan every (steps)", 1, 100, 1, 25)
+            self.method = gui.add_dropdown("Method", ["guided", "sample-and-rank"], initial_value="guided")
+            self.actor = gui.add_dropdown("Actor", ["executor", "PD controller"], initial_value="executor")
+        with gui.add_folder("Run"):
+            run, pause, step, reset = (gui.add_button(n) for n in ("Run", "Pause", "Step", "Reset"))
+            self.status = gui.add_markdown("ready")
+            self.legend = gui.add_markdown("")
+            self.energy_plot = gui.add_uplot(
+                data=(np.zeros(1), np.zeros(1)),
+                series=(viser.uplot.Series(label="t (s)"), viser.uplot.Series(label="total energy", stroke="purple")),
+                title="energy",
+                aspect=2.0,
+            )
+            self.speed_plot = gui.add_uplot(
+                data=(np.zeros(1), np.zeros(1)),
+                series=(viser.uplot.Series(label="t (s)"), viser.uplot.Series(label="speed (m/s)", stroke="teal")),
+                title="speed",
+                aspect=2.0,
+            )
+        self._term_handles: list = []
+        self._rebuild_term_rows()
+
+        self.preset.on_update(lambda _: self._apply_preset())
+        self.spec_text.on_update(lambda _: self._apply_spec_text())
+        for h in (self.samples, self.steps, self.scale, self.grad_norm, self.method, self.solid):
+            h.on_update(lambda _: self.refresh())
+        clear.on_click(lambda _: self._edit_rows(lambda rows: gr.without_kind(rows, "avoid")))
+        clear_path.on_click(lambda _: self._edit_rows(lambda rows: gr.without_kind(rows, "follow")))
+        run.on_click(lambda _: self.run())
+        pause.on_click(lambda _: self.pause())
+        step.on_click(lambda _: self.step_once())
+        reset.on_click(lambda _: self.reset())
+        self.client.scene.on_click()(self.on_scene_click)
+
+    def _rebuild_term_rows(self) -> None:
+        for h in self._term_handles:
+            h.remove()
+        self._term_handles = []
+        from dog_core.goals.goal import parse_term
+
+        with self.terms_folder:
+            for k, row in enumerate(self.rows):
+                term = parse_term(row.spec, self.dims)
+                lo, hi = term.weight_bounds
+                enabled = self.client.gui.add_checkbox(row.spec[:40], row.enabled)
+                weight = self.client.gui.add_slider(
+                    f"w {k}: {row.kind}", lo, hi, (hi - lo) / 100, min(max(row.weight, lo), hi)
+                )
+                enabled.on_update(lambda ev, k=k: self._set_row(k, enabled=ev.target.value))
+                weight.on_update(lambda ev, k=k: self._set_row(k, weight=float(ev.target.value)))
+                self._term_handles += [enabled, weight]
+
+    def _set_row(self, k: int, **changes) -> None:
+        with self.lock:
+            if k < len(self.rows):
+                self.rows[k] = replace(self.rows[k], **changes)
+        self._sync_spec_text()
+        self.refresh()
+
+    def _edit_rows(self, edit) -> None:
+        with self.lock:
+            self.rows = edit(self.rows)
+        self.preset.value = "(custom)"
+        self._rebuild_term_rows()
+        self._sync_spec_text()
+        self.refresh()
+
+    def _sync_spec_text(self) -> None:
+        spec = gr.spec_of(self.rows, self.dims)
+        if self.spec_text.value != spec:
+            self._syncing = True
+            self.spec_text.value = spec
+
+    def _apply_spec_text(self) -> None:
+        if self._syncing:
+            self._syncing = False
+            return
+        try:
+            rows = gr.rows_from_spec(self.spec_text.value, self.dims)
+        except DogError as e:
+            self.show_error(e)
+            return
+        self._edit_rows(lambda _: rows)
+
+    def _apply_preset(self) -> None:
+        name = self.preset.value
+        if name in PRESETS:
+            rows = gr.rows_from_spec(PRESETS[name], self.dims)
+            self._edit_rows(lambda _: rows)
+            self.preset.value = name
+
+    # -- clicks --------------------------------------------------------------------------------
+    def on_scene_click(self, event: viser.SceneClickEvent) -> None:
+        hit = ray_floor_hit(event.ray_origin, event.ray_direction, z=0.0)
+        if hit is None or not self.shared.layout.is_free_point(hit[0], hit[1]):
+            self.client.add_notification(
+                "Outside the maze", "That click did not land on the maze floor.", auto_close_seconds=3.0, color="yellow"
+            )
+            return
+        x, y = hit
+        mode = self.mode.value
+        if mode == "target":
+            self._edit_rows(lambda rows: gr.with_target(rows, x, y))
+            if self.running:
+                self._plan_for_rollout = None  # retarget at once
+        elif mode == "circle":
+            self._add_obstacle(Circle(x, y, float(self.radius.value)))
+        elif mode == "box":
+            if self.pending_box_corner is None:
+                self.pending_box_corner = (x, y)
+                self.client.add_notification("Box", "Now click the opposite corner.", auto_close_seconds=3.0)
+            else:
+                (ax, ay), self.pending_box_corner = self.pending_box_corner, None
+                try:
+                    shape = Box(min(ax, x), min(ay, y), max(ax, x), max(ay, y))
+                except DogError as e:
+                    self.show_error(e)
+                    return
+                self._add_obstacle(shape)
+        else:
+            self._edit_rows(lambda rows: gr.with_waypoint(rows, x, y))
+
+    def _add_obstacle(self, shape) -> None:
+        if self.solid.value and shape.distance(float(self.state[0]), float(self.state[1])) < PARTICLE_RADIUS:
+            self.client.add_notification(
+                "Not added", f"{shape.to_spec()} would cover the agent.", auto_close_seconds=4.0, color="red"
+            )
+            return
+        self._edit_rows(lambda rows: gr.with_obstacle(rows, shape))
+
+    # -- planning ------------------------------------------------------------------------------
+    def settings(self) -> SamplerSettings:
+        scale = 0.0 if self.method.value == "sample-and-rank" else float(self.scale.value)
+        return SamplerSettings(
+            samples=int(self.samples.value),
+            method="ddim",
+            steps=int(self.steps.value),
+            scale=scale,
+            grad_norm=self.grad_norm.value,
+        )
+
+    def refresh(self) -> None:
+        """Redraw goal markers now and request a new plan in the background."""
+        self._draw_goal_markers()
+        if not self.running:
+            self.status.content = "planning..."
+            self.worker.submit(self._plan_job)
+
+    def _plan_job(self) -> None:
+        with self.lock:
+            goal = gr.build_goal(self.rows, self.dims)
+            state = self.state.copy()
+        plan = self._plan(goal, state)
+        self._draw_plan(plan)
+
+    def _plan(self, goal, state) -> Plan:
+        history = torch.from_numpy(np.array(self.history, dtype=np.float32)) if goal.needs_history else None
+        with self.shared.plan_lock:  # the model is shared; torch threads are better used by one call
+            plan = sample_plans(self.shared.planner, goal, state[None], self.settings(), seed=None, history=history)
+        self.last_plan, self.last_latency_ms = plan, plan.seconds * 1000
+        return plan
+
+    # -- drawing -------------------------------------------------------------------------------
+    def _draw_static(self) -> None:
+        sc = self.client.scene
+        self.agent = sc.add_icosphere(
+            "/session/agent", radius=PARTICLE_RADIUS, color=(30, 100, 230), position=(*self.state[:2], 0.0)
+        )
+        sc.add_icosphere("/session/start", radius=0.06, color=(60, 200, 60), position=(*self.start[:2], 0.0))
+        self.trail = None
+        self.plan_lines = None
+
+    def _draw_goal_markers(self) -> None:
+        sc = self.client.scene
+        target = gr.target_of(self.rows, self.dims)
+        if target is not None:
+            self._nodes["/session/target"] = sc.add_cylinder(
+                "/session/target", radius=0.15, height=0.02, color=(230, 60, 60), position=(*target, 0.0)
+            )
+        else:
+            self._remove("/session/target")
+        for k, shape in enumerate(gr.obstacles_of(self.rows, self.dims)):
+            name = f"/session/obstacles/{k}"
+            opacity = 0.9 if self.solid.value else 0.35
+            if isinstance(shape, Circle):
+                self._nodes[name] = sc.add_cylinder(
+                    name,
+                    radius=shape.r,
+                    height=0.4,
+                    color=(204, 51, 51),
+                    opacity=opacity,
+                    position=(shape.cx, shape.cy, 0.0),
+                )
+            else:
+                self._nodes[name] = sc.add_box(
+                    name,
+                    color=(204, 51, 51),
+                    dimensions=(shape.x1 - shape.x0, shape.y1 - shape.y0, 0.4),
+                    opacity=opacity,
+                    position=((shape.x0 + shape.x1) / 2, (shape.y0 + shape.y1) / 2, 0.0),
+                )
+        n = len(gr.obstacles_of(self.rows, self.dims))
+        for k in range(n, self._n_obstacles_drawn):
+            self._remove(f"/session/obstacles/{k}")
+        self._n_obstacles_drawn = n
+        path = gr.path_of(self.rows, self.dims)
+        if len(path) >= 2:
+            pts = np.array([[(*a, PLAN_Z), (*b, PLAN_Z)] for a, b in zip(path[:-1], path[1:])], dtype=np.float32)
+            self._nodes["/session/path"] = sc.add_line_segments("/session/path", pts, (250, 200, 40), thickness=0.03)
+        else:
+            self._remove("/session/path")
+
+    def _remove(self, name: str) -> None:
+        handle = self._nodes.pop(name, None)
+        if handle is not None:
+            handle.remove()
+
+    def _draw_plan(self, plan: Plan) -> None:
+        plans, energy = plan.plans[0], plan.energy[0]
+        n, h, _ = plans.shape
+        xy = plans[:, :, :2]
+        seg = np.zeros((n, h - 1, 2, 3), dtype=np.float32)
+        seg[:, :, 0, :2], seg[:, :, 1, :2] = xy[:, :-1], xy[:, 1:]
+        seg[..., 2] = PLAN_Z
+        colors = np.repeat(energy_colors(energy)[:, None, None, :], h - 1, axis=1).repeat(2, axis=2)
+        sc = self.client.scene
+        points, cols = seg.reshape(-1, 2, 3), colors.reshape(-1, 2, 3)
+        if self.plan_lines is None:
+            self.plan_lines = sc.add_line_segments("/session/plans", points, cols, thickness=0.015)
+        else:
+            self.plan_lines.points, self.plan_lines.colors = points, cols
+        best = seg[plan.chosen[0]]
+        sc.add_line_segments(
+            "/session/chosen", best + np.array([0, 0, 0.005], np.float32), (255, 255, 255), thickness=0.04
+        )
+        ends = np.concatenate([xy[:, -1], np.full((n, 1), PLAN_Z)], axis=1).astype(np.float32)
+        sc.add_point_cloud("/session/ends", ends, (240, 60, 60), point_size=0.06, point_shape="circle")
+        finite = energy[np.isfinite(energy)]
+        self.legend.content = (
+            f"plans coloured by energy: **yellow** {finite.min():.3g} (low) ... **purple** {finite.max():.3g} (high); "
+            f"white = chosen"
+            if len(finite)
+            else "no finite energy"
+        )
+        self.status.content = f"plan: {self.last_latency_ms:.0f} ms, {n} samples" + (
+            " (running)" if self.running else ""
+        )
+
+    def show_error(self, e: BaseException) -> None:
+        msg = str(e) if isinstance(e, DogError) else f"{type(e).__name__}: {e}"
+        self.client.add_notification("Error", msg, auto_close_seconds=6.0, color="red")
+        self.status.content = f"error: {msg}"
+
+    # -- rollouts ------------------------------------------------------------------------------
+    def run(self) -> None:
+        if self.running:
+            return
+        self.running = True
+        self._rollout_thread = threading.Thread(target=self._rollout_loop, daemon=True)
+        self._rollout_thread.start()
+
+    def pause(self) -> None:
+        self.running = False
+
+    def reset(self) -> None:
+        self.running = False
+        if self._rollout_thread is not None:
+            self._rollout_thread.join(timeout=5.0)
+        with self.lock:
+            self.state = self.start.copy()
+            self.history = [self.state.copy()]
+            self.sim_time = 0.0
+            self._plan_for_rollout = None
+            self._series = {"t": []}
+        self.agent.position = (*self.state[:2], 0.0)
+        self._remove("/session/trail")
+        self.refresh()
+
+    def step_once(self) -> None:
+        if not self.running:
+            self._advance()
+
+    def _rollout_loop(self) -> None:
+        t_start = time.perf_counter() - self.sim_time
+        try:
+            while self.running:
+                reached = self._advance()
+                if reached:
+                    self.client.add_notification(
+                        "Target reached",
+                        f"in {self.sim_time:.2f} s of simulated time",
+                        auto_close_seconds=5.0,
+                        color="green",
+                    )
+                    self.running = False
+                    break
+                lag = self.sim_time - (time.perf_counter() - t_start)
+                if lag > 0:
+                    time.sleep(lag)
+        except BaseException as e:  # noqa: BLE001 - report, never crash the server
+            self.show_error(e)
+            self.running = False
+
+    def _advance(self) -> bool:
+        """One env step with closed-loop replanning; returns whether the target is reached."""
+        with self.lock:
+            goal = gr.build_goal(self.rows, self.dims)
+            obstacles = gr.obstacles_of(self.rows, self.dims) if self.solid.value else []
+            state = self.state.copy()
+        if list(self.env.obstacles) != obstacles:
+            self.env.reset(options={"start": state, "obstacles": obstacles})
+        self.env.data.qpos[:] = state[:2]
+        self.env.data.qvel[:] = state[2:]
+        stride = self.shared.planner.stride
+        if self._plan_for_rollout is None or self._plan_step >= int(self.replan.value):
+            plan = self._plan(goal, state)
+            self._plan_for_rollout, self._plan_step = plan.best()[0], 0
+            self._draw_plan(plan)
+        due = min(self._plan_step // stride + 2, self.shared.planner.horizon - 1)
+        waypoint = torch.from_numpy(self._plan_for_rollout[due][None].astype(np.float32))
+        actor = PDController() if self.actor.value == "PD controller" else self.shared.executor
+        act = actor.act(torch.from_numpy(state[None]), waypoint).numpy()[0]
+        obs, _, _, _, _ = self.env.step(act)
+        self._plan_step += 1
+        with self.lock:
+            self.state = obs.astype(np.float32)
+            self.history.append(self.state.copy())
+            self.sim_time += DT
+        self._draw_rollout(goal)
+        target = gr.target_of(self.rows, self.dims)
+        return target is not None and float(np.hypot(*(self.state[:2] - np.array(target)))) < REACHED
+
+    def _draw_rollout(self, goal) -> None:
+        self.agent.position = (*self.state[:2], 0.0)
+        hist = np.array(self.history)
+        if len(hist) >= 2 and len(hist) % 3 == 0:
+            pts = np.zeros((len(hist) - 1, 2, 3), np.float32)
+            pts[:, 0, :2], pts[:, 1, :2] = hist[:-1, :2], hist[1:, :2]
+            pts[..., 2] = PLAN_Z
+            self._nodes["/session/trail"] = self.client.scene.add_line_segments(
+                "/session/trail", pts, (90, 170, 255), thickness=0.03
+            )
+            with torch.no_grad():
+                e = float(goal.energy(torch.from_numpy(self._plan_for_rollout[None])).item()) if goal.terms else 0.0
+            s = self._series
+            s.setdefault("energy", []).append(e)
+            s.setdefault("speed", []).append(float(np.hypot(*self.state[2:])))
+            s["t"].append(self.sim_time)
+            t = np.array(s["t"])
+            self.energy_plot.data = (t, np.array(s["energy"]))
+            self.speed_plot.data = (t, np.array(s["speed"]))
+
+    def close(self) -> None:
+        self.running = False
+        self.worker.stop()

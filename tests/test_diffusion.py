@@ -1,0 +1,89 @@
+"""The diffusion maths: schedule, Tweedie's x0_hat, DDPM/DDIM reverse steps, inpainting of step 0."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch import nn
+
+from dog_core.errors import DogError
+from dog_core.models.diffusion import DiffusionConfig, GaussianDiffusion, cosine_alphas_cumprod
+from dog_core.models.unet import TemporalUnet, UnetConfig
+
+
+class Oracle(nn.Module):
+    """A 'network' that knows the clean sample (x0-prediction) or the true noise (epsilon)."""
+
+    def __init__(self, diffusion: GaussianDiffusion, x0: torch.Tensor) -> None:
+        super().__init__()
+        self.diffusion, self.x0 = diffusion, x0
+
+    def forward(self, x_t, t):
+        d = self.diffusion
+        if d.config.predict == "x0":
+            return self.x0.expand_as(x_t)
+        a, b = d.sqrt_abar[t][:, None, None], d.sqrt_1m_abar[t][:, None, None]
+        eps = (x_t - a * self.x0) / b
+        return eps if d.config.predict == "epsilon" else a * eps - b * self.x0
+
+
+def test_cosine_schedule_is_monotone_and_ends_near_pure_noise():
+    abar = cosine_alphas_cumprod(100)
+    assert abar.shape == (100,) and (abar[1:] < abar[:-1]).all()
+    assert 0.99 < abar[0] < 1.0 and abar[-1] < 1e-3
+
+
+@pytest.mark.parametrize("predict", ["x0", "epsilon", "v"])
+def test_x0_hat_is_tweedies_estimate(predict):
+    d = GaussianDiffusion(DiffusionConfig(n_steps=50, predict=predict))
+    x0 = torch.rand(3, 8, 4) * 2 - 1
+    noise = torch.randn(3, 8, 4)
+    for t in (0, 10, 49):
+        x_t = d.q_sample(x0, torch.full((3,), t), noise)
+        torch.testing.assert_close(d.x0_hat(Oracle(d, x0), x_t, t), x0, atol=2e-3, rtol=0)
+
+
+@pytest.mark.parametrize("predict", ["x0", "v"])
+@pytest.mark.parametrize("method, steps", [("ddpm", None), ("ddim", 50), ("ddim", 7)])
+def test_reverse_process_with_an_oracle_recovers_the_sample(method, steps, predict):
+    d = GaussianDiffusion(DiffusionConfig(n_steps=50, predict=predict, clip_denoised=False))
+    x0 = torch.rand(1, 8, 4) * 2 - 1
+    cond = x0[:, 0]
+    out = d.sample(
+        Oracle(d, x0), cond, horizon=8, method=method, steps=steps, generator=torch.Generator().manual_seed(0)
+    )
+    torch.testing.assert_close(out, x0, atol=1e-4, rtol=0)
+
+
+def test_step_zero_is_inpainted_and_samples_are_seeded():
+    d = GaussianDiffusion(DiffusionConfig(n_steps=10))
+    model = TemporalUnet(UnetConfig(dim=8, dim_mults=(1, 2), groups=4))
+    cond = torch.tensor([[0.1, -0.2, 0.3, 0.0]]).expand(5, -1)
+    a = d.sample(model, cond, 16, generator=torch.Generator().manual_seed(3))
+    b = d.sample(model, cond, 16, generator=torch.Generator().manual_seed(3))
+    assert torch.equal(a, b) and torch.equal(a[:, 0], cond)
+    c = d.sample(model, cond, 16, generator=torch.Generator().manual_seed(4))
+    assert not torch.equal(a, c)
+
+
+def test_ddim_schedule_and_bad_settings():
+    d = GaussianDiffusion(DiffusionConfig(n_steps=100))
+    assert d.timesteps("ddpm", None) == list(range(99, -1, -1))
+    s = d.timesteps("ddim", 10)
+    assert len(s) == 10 and s[0] == 99 and s[-1] == 0
+    with pytest.raises(DogError, match="DDIM steps"):
+        d.timesteps("ddim", 500)
+    with pytest.raises(DogError, match="unknown sampling method"):
+        d.timesteps("euler", None)
+    with pytest.raises(DogError, match="predict"):
+        DiffusionConfig(predict="v")
+
+
+def test_unet_shapes_and_config_checks():
+    model = TemporalUnet(UnetConfig(dim=16, dim_mults=(1, 2, 4)))
+    x = torch.randn(2, 64, 4)
+    assert model(x, torch.tensor([0, 99])).shape == (2, 64, 4)
+    n_down_blocks = sum(1 for level in model.downs for m in level if m.__class__.__name__ == "ResidualTemporalBlock")
+    assert n_down_blocks == 6  # the paper's appendix: 6 residual blocks on the way down
+    with pytest.raises(DogError, match="groups"):
+        UnetConfig(dim=12, groups=8)

@@ -1,0 +1,101 @@
+"""`python -m dog_core evaluate`: outputs a user can analyse, and one-line refusals of bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dog_core.evaluation.scenarios import SCENARIOS, get_scenarios
+
+
+def run_cli(*args, timeout=600):
+    return subprocess.run(
+        [sys.executable, "-m", "dog_core", "evaluate", *args], capture_output=True, text=True, timeout=timeout
+    )
+
+
+def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
+    out_json, out_npz, out_png = tmp_path / "r.json", tmp_path / "t.npz", tmp_path / "f.png"
+    r = run_cli(
+        "--scenario",
+        "hybrid",
+        "--episodes",
+        "3",
+        "--max-steps",
+        "60",
+        "--samples",
+        "4",
+        "--steps",
+        "4",
+        "--method",
+        "guided",
+        "--method",
+        "rank",
+        "--json",
+        str(out_json),
+        "--trajectories",
+        str(out_npz),
+        "--plot",
+        str(out_png),
+    )
+    assert r.returncode == 0, r.stderr
+    report = json.loads(out_json.read_text())
+    m = report["scenarios"]["hybrid"]["guided"]
+    for key in (
+        "goal",
+        "episodes",
+        "success_rate",
+        "success_definition",
+        "final_distance_mean",
+        "path_length_mean",
+        "endpoint_mean",
+        "endpoint_std",
+        "obstacle_contact_rate",
+        "plan_latency_ms_p50",
+        "plan_latency_ms_p95",
+    ):
+        assert key in m, key
+    assert m["episodes"] == 3 and "rank" in report["scenarios"]["hybrid"]
+    data = np.load(out_npz)
+    states = data["hybrid/guided/states"]
+    assert states.shape == (3, 61, 4) and list(data["dims"]) == ["x", "y", "vx", "vy"]
+    np.testing.assert_allclose(states[:, 0, :2], [[3.0, 3.0]] * 3)
+    assert json.loads(str(data["obstacles"]))["hybrid"] == list(SCENARIOS["hybrid"].obstacles)
+    assert out_png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--scenario", "moonwalk"], "unknown scenario 'moonwalk'"),
+        (["--goal", "reach:x=1;;teleport:y=2"], "unknown goal term 'teleport'"),
+        (["--goal", "maximize:z"], "lacks"),
+        (["--goal", "reach:x=0,y=0"], "outside the maze"),
+        (["--obstacle", "circle,cx=3"], "missing"),
+        (["--goal", "reach:x=5,y=5", "--start", "0", "0"], "inside a wall"),
+        (["--episodes", "0"], "--episodes must be >= 1"),
+    ],
+)
+def test_evaluate_refuses_bad_input(args, message):
+    r = run_cli(*args, "--episodes", "1", "--max-steps", "5") if "--episodes" not in args else run_cli(*args)
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_all_scenarios_are_defined():
+    names = [s.name for s in get_scenarios("all")]
+    assert names == [
+        "unintentional",
+        "to-destination",
+        "stay-close",
+        "move-faraway",
+        "direction",
+        "partial-x1",
+        "partial-x5",
+        "zero-shot",
+        "hybrid",
+    ]

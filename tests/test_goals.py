@@ -1,0 +1,172 @@
+"""Goal terms: values and gradients against hand-computed cases; the spec grammar; hostile expressions."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from dog_core.errors import DogError
+from dog_core.goals import parse_goal
+
+DIMS = ("x", "y", "vx", "vy")
+
+
+def traj(*points, batch=1):
+    """A [batch, H, 4] plan through (x, y) points with zero velocities."""
+    t = torch.tensor([[x, y, 0.0, 0.0] for x, y in points], dtype=torch.float32)
+    return t.expand(batch, -1, -1).clone().requires_grad_(True)
+
+
+def test_reach_end_and_any_values_and_gradients():
+    tr = traj((1, 1), (2, 2), (3, 1))
+    g = parse_goal("reach:x=4,y=4", DIMS)
+    e = g.energy(tr)
+    assert e.item() == pytest.approx((3 - 4) ** 2 + (1 - 4) ** 2)
+    e.sum().backward()
+    torch.testing.assert_close(tr.grad[0, -1, :2], torch.tensor([2 * (3 - 4.0), 2 * (1 - 4.0)]))
+    assert tr.grad[0, :-1].abs().sum() == 0  # only the end counts
+    g_any = parse_goal("reach:x=2,y=2.5,at=any", DIMS)
+    assert g_any.energy(traj((1, 1), (2, 2), (3, 1))).item() == pytest.approx(0.25)
+
+
+def test_partial_leaves_other_dims_free():
+    g = parse_goal("partial:x=5", DIMS)
+    a, b = traj((1, 1), (5, 1)), traj((1, 1), (5, 4))
+    assert g.energy(a).item() == pytest.approx(0.0) and g.energy(b).item() == pytest.approx(0.0)
+    assert g.energy(traj((1, 1), (3, 3))).item() == pytest.approx(4.0)
+
+
+def test_path_length_signs_and_history():
+    tr = traj((0, 0), (3, 4), (3, 5))  # lengths 5 + 1
+    assert parse_goal("stay_close", DIMS).energy(tr).item() == pytest.approx(6.0, abs=1e-3)
+    assert parse_goal("move_far", DIMS).energy(tr).item() == pytest.approx(-6.0, abs=1e-3)
+    assert parse_goal("path_length:sign=-1", DIMS).energy(tr).item() == pytest.approx(-6.0, abs=1e-3)
+    history = torch.tensor([[0.0, -2.0, 0, 0], [0.0, 0.0, 0, 0]])
+    assert parse_goal("stay_close", DIMS).energy(tr, history).item() == pytest.approx(8.0, abs=1e-3)
+    tr2 = traj((0, 0), (1, 0))
+    parse_goal("stay_close", DIMS).energy(tr2).sum().backward()
+    torch.testing.assert_close(tr2.grad[0, 1, :2], torch.tensor([1.0, 0.0]), atol=1e-3, rtol=0)
+
+
+def test_direction_right_bottom():
+    g = parse_goal("direction:dx=1,dy=-1", DIMS)
+    tr = traj((3, 3), (4, 2))
+    assert g.energy(tr).item() == pytest.approx(-math.sqrt(2), abs=1e-5)
+    g.energy(tr).sum().backward()
+    torch.testing.assert_close(tr.grad[0, -1, :2], torch.tensor([-1.0, 1.0]) / math.sqrt(2))
+
+
+def test_avoid_circle_smooth_and_paper_forms():
+    inside = traj((3.2, 3.0))  # 0.2 from the centre of r=0.6: signed distance -0.4
+    smooth = parse_goal("avoid:circle,cx=3,cy=3,r=0.6", DIMS)
+    assert smooth.energy(inside).item() == pytest.approx((0.1 + 0.4) ** 2, abs=1e-5)
+    assert smooth.energy(traj((4.0, 3.0))).item() == 0.0  # 0.4 clear of the edge
+    smooth.energy(inside).sum().backward()
+    assert inside.grad[0, 0, 0] < 0  # pushes x up, away from the centre
+    paper = parse_goal("avoid:circle,cx=3,cy=3,r=0.6,form=paper,w=5", DIMS)
+    assert paper.terms[0].weight == 5.0
+    assert paper.terms[0].energy(traj((3.2, 3.0))).item() == pytest.approx(-0.2, abs=1e-5)
+    assert paper.terms[0].energy(traj((3.7, 3.0))).item() == 0.0
+
+
+def test_avoid_box_signed_distance():
+    g = parse_goal("avoid:box,x0=2,y0=2,x1=3,y1=4", DIMS)
+    term = g.terms[0]
+    pts = torch.tensor([[2.5, 3.0], [3.5, 3.0], [2.9, 3.0], [4.0, 5.0]])
+    torch.testing.assert_close(
+        term.signed_distance(pts), torch.tensor([-0.5, 0.5, -0.1, math.sqrt(2)]), atol=1e-5, rtol=0
+    )
+
+
+def test_follow_polyline():
+    g = parse_goal("follow:path=0 0|4 0", DIMS)
+    assert g.energy(traj((1, 0), (2, 0))).item() == pytest.approx(0.0, abs=1e-6)
+    assert g.energy(traj((1, 1), (2, -1))).item() == pytest.approx(1.0, abs=1e-5)
+    assert g.energy(traj((6, 0))).item() == pytest.approx(4.0, abs=1e-5)  # past the end: distance to (4, 0)
+
+
+def test_maximize_minimize():
+    tr = traj((0, 0), (1, 0))
+    tr.data[0, :, 2] = torch.tensor([1.0, 3.0])
+    assert parse_goal("maximize:vx", DIMS).energy(tr).item() == pytest.approx(-2.0)
+    assert parse_goal("minimize:vx,w=2", DIMS).energy(tr).item() == pytest.approx(4.0)
+
+
+def test_hybrid_goal_is_the_weighted_sum_with_named_terms():
+    spec = "reach:x=4,y=4 ; avoid:circle,cx=3,cy=3,r=0.6,w=5 ; avoid:box,x0=1,y0=1,x1=2,y1=2"
+    g = parse_goal(spec, DIMS)
+    assert g.names == ["reach", "avoid", "avoid#2"]
+    tr = traj((3.0, 3.2), (3.5, 3.5))
+    terms = g.term_energies(tr)
+    total = terms["reach"] + 5 * terms["avoid"] + terms["avoid#2"]
+    torch.testing.assert_close(g.energy(tr), total)
+    assert parse_goal(g.to_spec(), DIMS).to_spec() == g.to_spec()
+    assert parse_goal("", DIMS).energy(tr).item() == 0.0
+
+
+def test_expressions_compute_what_they_say():
+    tr = traj((0, 0), (3, 4), (6, 8))
+    e = parse_goal("expr:mean(x) - 0.5*y[-1]", DIMS).energy(tr)
+    assert e.item() == pytest.approx(3.0 - 4.0)
+    length = parse_goal("expr:sum(sqrt(diff(x)**2 + diff(y)**2))", DIMS).energy(tr)
+    assert length.item() == pytest.approx(10.0, abs=1e-4)
+    assert parse_goal("expr:hypot(x[-1], y[-1]) + max(x[1:]) , w=2", DIMS).terms[0].weight == 2.0
+    g = parse_goal("expr:(x[-1] - 2)**2", DIMS)
+    g.energy(tr).sum().backward()
+    assert tr.grad[0, -1, 0].item() == pytest.approx(8.0)
+
+
+@pytest.mark.parametrize(
+    "text, token",
+    [
+        ("__import__('os').system('true')", "__import__"),
+        ("x.__class__", "x.__class__"),
+        ("(lambda: 1)()", "lambda"),
+        ("mean(x) ** 1000000", "1000000"),
+        ("mean(x) ** y[0]", "y[0]"),
+        ("[v for v in x]", "[v for v in x]"),
+        ("open('/etc/passwd')", "open"),
+        ("mean(x=1)", "mean(x=1)"),
+        ("'a' * 10", "'a'"),
+        ("z + 1", "z"),
+        ("x[a]", "a"),
+        ("mean(x) if x else 0", "mean(x) if x else 0"),
+        ("x @ y", "x @ y"),
+    ],
+)
+def test_hostile_or_bad_expressions_are_refused_naming_the_token(text, token):
+    with pytest.raises(DogError) as info:
+        parse_goal(f"expr:{text}", DIMS)
+    assert repr(token) in str(info.value) or token in str(info.value)
+
+
+def test_expression_errors_at_evaluation_are_clear():
+    with pytest.raises(DogError, match="one value per plan step"):
+        parse_goal("expr:x * 2", DIMS).energy(traj((0, 0), (1, 1)))
+    with pytest.raises(DogError, match="does not parse"):
+        parse_goal("expr:mean(x", DIMS)
+    with pytest.raises(DogError, match="longer than"):
+        parse_goal("expr:" + "+".join(["x[0]"] * 200), DIMS)
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("teleport:x=1", "unknown goal term 'teleport'"),
+        ("reach:z=1", "lacks"),
+        ("reach:x=abc", "not a number"),
+        ("reach:", "at least one dim"),
+        ("avoid:circle,cx=3,cy=3", "missing r"),
+        ("direction:dx=0,dy=0", "non-zero"),
+        ("maximize:", "needs a dim"),
+        ("follow:path=1 2 3", "two numbers"),
+        ("reach:x=1,w=inf", "not finite"),
+        ("path_length:sign=3", "sign must be"),
+        ("direction:dx=1,speed=2", "unknown field 'speed'"),
+    ],
+)
+def test_bad_specs_get_one_clear_error(spec, message):
+    with pytest.raises(DogError, match=message):
+        parse_goal(spec, DIMS)

@@ -1,0 +1,140 @@
+"""Guided sampling steers the shipped planner; non-finite goals are contained; the agent closes the loop.
+
+Statistical claims use fixed seeds and margins that a flipped sign or a broken scale would miss.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+import pytest
+import torch
+
+from dog_core.envs import PointMazeEnv
+from dog_core.errors import DogError
+from dog_core.goals import Goal, parse_goal
+from dog_core.goals.terms import GoalTerm
+from dog_core.models.executor import load_executor
+from dog_core.planning.agent import Agent, AgentConfig
+from dog_core.planning.guided import SamplerSettings, sample_plans
+from dog_core.planning.planner import DiffusionPlanner
+from dog_core.scenes import get_scene
+
+SCENE = get_scene("maze2d-open")
+FAST = SamplerSettings(samples=48, method="ddim", steps=15, scale=0.1)
+CENTRE = np.array([3.0, 3.0])
+
+
+@pytest.fixture(scope="module")
+def planner() -> DiffusionPlanner:
+    torch.set_num_threads(2)
+    return DiffusionPlanner.load(SCENE.checkpoint_dir)
+
+
+def ends(plan):
+    return plan.plans[0, :, -1, :2]
+
+
+def test_reach_guidance_beats_unguided(planner):
+    goal = parse_goal("reach:x=5,y=5", planner.state_dims)
+    guided = sample_plans(planner, goal, CENTRE, FAST, seed=0)
+    unguided = sample_plans(planner, goal, CENTRE, FAST.__class__(**{**FAST.__dict__, "scale": 0.0}), seed=0)
+    d_g = np.linalg.norm(ends(guided) - 5.0, axis=1)
+    d_u = np.linalg.norm(ends(unguided) - 5.0, axis=1)
+    assert d_g.mean() < 0.4 * d_u.mean(), (d_g.mean(), d_u.mean())
+    assert (d_g < 0.5).mean() >= 0.8
+    # Energies are reported per term and the chosen plan has the lowest total.
+    assert set(guided.terms) == {"reach"} and guided.chosen[0] == np.argmin(guided.energy[0])
+
+
+def test_partial_goal_fixes_x_and_leaves_y_free(planner):
+    goal = parse_goal("partial:x=1", planner.state_dims)
+    guided = sample_plans(planner, goal, CENTRE, FAST, seed=1)
+    unguided = sample_plans(planner, Goal([]), CENTRE, FAST, seed=1)
+    assert np.abs(ends(guided)[:, 0] - 1).mean() < 0.4 * np.abs(ends(unguided)[:, 0] - 1).mean()
+    assert ends(guided)[:, 1].std() >= 0.4 * ends(unguided)[:, 1].std()
+
+
+def test_avoid_keeps_plans_out_of_a_region_in_their_way(planner):
+    dims = planner.state_dims
+    reach = parse_goal("reach:x=5,y=5", dims)
+    both = parse_goal("reach:x=5,y=5 ; avoid:circle,cx=4,cy=4,r=0.6,w=5", dims)
+    inside = lambda p: (np.linalg.norm(p.plans[0, :, :, :2] - 4.0, axis=-1) < 0.6).mean()  # noqa: E731
+    a, b = sample_plans(planner, reach, CENTRE, FAST, seed=2), sample_plans(planner, both, CENTRE, FAST, seed=2)
+    assert inside(a) > 0.02  # the straight way goes through the circle...
+    assert inside(b) < 0.3 * inside(a)  # ...and the avoid term bends the fan around it
+
+
+@pytest.mark.parametrize(
+    "variant",
+    [
+        {"grad_norm": "raw", "scale": 0.02},
+        {"grad_norm": "clip", "clip": 0.05, "scale": 1.0},
+        {"through_model": False, "scale": 0.1},
+        {"guide_fraction": 0.5, "scale": 0.15},
+        {"guide_iters": 2, "scale": 0.06},
+        {"method": "ddpm", "steps": None, "scale": 0.03},
+    ],
+)
+def test_every_guidance_option_steers(planner, variant):
+    goal = parse_goal("direction:dx=1,dy=-1", planner.state_dims)
+    settings = SamplerSettings(**{**FAST.__dict__, **variant, "samples": 32})
+    guided = sample_plans(planner, goal, CENTRE, settings, seed=3)
+    unguided = sample_plans(planner, goal, CENTRE, SamplerSettings(**{**settings.__dict__, "scale": 0.0}), seed=3)
+    progress = lambda p: (ends(p) - CENTRE) @ np.array([1, -1]) / np.sqrt(2)  # noqa: E731
+    assert progress(guided).mean() > progress(unguided).mean() + 0.5, variant
+
+
+@dataclass
+class HalfNaN(GoalTerm):
+    """A goal that is NaN for every other plan (or all of them)."""
+
+    kind: ClassVar[str] = "halfnan"
+    everywhere: bool = False
+
+    def energy(self, traj, history=None):
+        e = traj[:, -1, 0] * 1.0
+        mask = torch.ones_like(e, dtype=torch.bool) if self.everywhere else (torch.arange(len(e)) % 2 == 0)
+        return torch.where(mask, torch.full_like(e, float("nan")), e)
+
+    def params_spec(self) -> str:
+        return ""
+
+
+def test_non_finite_energies_are_dropped_not_propagated(planner):
+    goal = Goal([HalfNaN(dims=planner.state_dims)])
+    plan = sample_plans(planner, goal, CENTRE, SamplerSettings(samples=8, method="ddim", steps=5, scale=0.1), seed=0)
+    assert np.isfinite(plan.plans).all()
+    assert list(plan.valid[0]) == [False, True] * 4 and plan.chosen[0] % 2 == 1
+    with pytest.raises(DogError, match="not finite for any plan"):
+        sample_plans(
+            planner,
+            Goal([HalfNaN(dims=planner.state_dims, everywhere=True)]),
+            CENTRE,
+            SamplerSettings(samples=4, method="ddim", steps=3),
+            seed=0,
+        )
+
+
+def test_agent_reaches_a_target_and_accepts_a_new_goal(planner):
+    env = PointMazeEnv("open")
+    executor = load_executor(SCENE.checkpoint_dir)
+    settings = SamplerSettings(samples=16, method="ddim", steps=10, scale=0.1)
+    agent = Agent(
+        planner,
+        executor,
+        env,
+        parse_goal("reach:x=5,y=5", planner.state_dims),
+        settings,
+        AgentConfig(replan_every=10, max_steps=200),
+    )
+    out = agent.run(np.array([[3.0, 3.0], [1.0, 1.0], [2.0, 4.0]]), seed=0)
+    final = out.states[:, -1, :2]
+    assert np.linalg.norm(final - 5.0, axis=1).max() < 0.5, final
+    assert out.states.shape == (3, 201, 4) and len(out.plan_seconds) == 20
+    # Retarget: a new goal is taken at once.
+    agent.set_goal(parse_goal("reach:x=1,y=5", planner.state_dims))
+    out2 = agent.run(np.array([[5.0, 5.0]]), seed=1)
+    assert np.linalg.norm(out2.states[0, -1, :2] - np.array([1.0, 5.0])) < 0.5

@@ -1,0 +1,112 @@
+"""The playground in a real headless browser: a page connects, a click on the floor sets the target,
+the plan fan is drawn, the spec text and a bad spec behave, and two tabs are separate sessions.
+
+Needs Debian's chromium and the `playwright` package (installed by `.ci/run`); skipped otherwise.
+"""
+
+from __future__ import annotations
+
+import shutil
+import socket
+import time
+
+import numpy as np
+import pytest
+
+from playground import goal_rows as gr
+from playground.app import Playground, PlaygroundConfig
+from playground.world_meshes import ray_floor_hit
+
+CHROMIUM = shutil.which("chromium")
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(predicate, timeout=60.0, every=0.1):
+    end = time.time() + timeout
+    while time.time() < end:
+        if predicate():
+            return True
+        time.sleep(every)
+    return False
+
+
+def test_goal_rows_are_the_single_source_of_truth():
+    dims = ("x", "y", "vx", "vy")
+    rows = gr.rows_from_spec("reach:x=5,y=5 ; avoid:circle,cx=4,cy=4,r=0.6,w=20", dims)
+    rows = gr.with_target(rows, 2.0, 4.0)
+    rows = gr.with_obstacle(rows, gr.obstacles_of(rows, dims)[0].__class__(2.0, 2.0, 0.3))
+    rows = gr.with_waypoint(gr.with_waypoint(rows, 1.0, 1.0), 3.0, 3.0)
+    assert gr.target_of(rows, dims) == (2.0, 4.0)
+    assert len(gr.obstacles_of(rows, dims)) == 2 and gr.path_of(rows, dims) == [(1.0, 1.0), (3.0, 3.0)]
+    spec = gr.spec_of(rows, dims)
+    assert gr.spec_of(gr.rows_from_spec(spec, dims), dims) == spec
+    assert "w=20" in spec
+    assert ray_floor_hit((3, 3, 10), (0, 0, -1)) == (3.0, 3.0)
+    assert ray_floor_hit((3, 3, 10), (0, 0, 1)) is None  # pointing at the sky
+
+
+@pytest.fixture(scope="module")
+def app():
+    port = free_port()
+    playground = Playground(PlaygroundConfig(port=port))
+    yield playground
+    playground.stop()
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium")
+def test_browser_click_sets_target_and_plans(app, tmp_path):
+    playwright = pytest.importorskip("playwright.sync_api")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)  # a fresh profile each launch
+        page = browser.new_page(viewport={"width": 1200, "height": 800})
+        page.goto(app.url)
+        assert wait_for(lambda: len(app.sessions) == 1, 60), "the page never connected"
+        session = next(iter(app.sessions.values()))
+        assert session.worker.wait_idle(120) and session.last_plan is not None  # the initial fan
+        assert session.last_plan.plans.shape[1] == session.settings().samples
+        before = gr.target_of(session.rows, session.dims)
+        canvas = page.locator("canvas").first
+        box = canvas.bounding_box()
+        page.mouse.click(box["x"] + box["width"] * 0.45, box["y"] + box["height"] * 0.5)
+        assert wait_for(lambda: gr.target_of(session.rows, session.dims) != before, 20), "click did not set a target"
+        x, y = gr.target_of(session.rows, session.dims)
+        assert session.shared.layout.is_free_point(x, y)
+        assert session.worker.wait_idle(120)
+        ends = session.last_plan.best()[0, -1, :2]
+        assert np.hypot(ends[0] - x, ends[1] - y) < 1.0  # the chosen plan bends to the new target
+        assert f"x={x:.3g}" in session.spec_text.value
+        # A bad spec typed into the text box is refused and nothing is lost.
+        rows_before = list(session.rows)
+        session.spec_text.value = "reach:x=oops"
+        session._apply_spec_text()
+        assert session.rows == rows_before and "error" in session.status.content
+        # Run: the agent executes in MuJoCo with closed-loop replanning until it reaches the target.
+        session.run()
+        assert wait_for(lambda: not session.running, 120), "the rollout never finished"
+        assert np.hypot(*(session.state[:2] - np.array([x, y]))) < 0.5
+        assert len(session.history) > 10 and session.sim_time > 0.1
+        # A second tab is its own session.
+        page2 = browser.new_page()
+        page2.goto(app.url)
+        assert wait_for(lambda: len(app.sessions) == 2, 60)
+        other = [s for s in app.sessions.values() if s is not session][0]
+        assert other.worker.wait_idle(120)
+        assert gr.target_of(other.rows, other.dims) == before
+        page.screenshot(path=str(tmp_path / "playground.png"))
+        browser.close()
+    assert wait_for(lambda: len(app.sessions) == 0, 20)

@@ -1,0 +1,126 @@
+"""The shipped default for maze2d-open: loads, samples in seconds, plans are plausible, executor tracks."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from dog_core.data.generate import GenerateConfig, generate_stream
+from dog_core.data.loader import OfflineDataset
+from dog_core.data.windows import FlatEpisodes, PlannerWindows
+from dog_core.envs import PointMazeEnv, get_layout
+from dog_core.models.executor import PDController, load_executor
+from dog_core.planning.planner import DiffusionPlanner
+from dog_core.planning.tracking import track_waypoints
+from dog_core.scenes import get_scene
+
+SCENE = get_scene("maze2d-open")
+LAYOUT = get_layout("open")
+
+
+@pytest.fixture(scope="module")
+def planner() -> DiffusionPlanner:
+    return DiffusionPlanner.load(SCENE.checkpoint_dir)
+
+
+def test_shipped_files_are_small_and_describe_themselves(planner):
+    for path in SCENE.checkpoint_dir.iterdir():
+        assert path.stat().st_size < 10 * 1024 * 1024, path
+    assert planner.state_dims == ("x", "y", "vx", "vy")
+    assert planner.meta["dataset_id"] == "dog/maze2d-open-v0" and planner.meta["seed"] == 0
+    assert planner.meta["train_steps"] >= 10_000 and "code_version" in planner.meta
+
+
+def test_samples_in_seconds_with_step_zero_at_the_start(planner):
+    start = (2.3, 3.7, 0.5, -0.2)
+    t0 = time.perf_counter()
+    plans = planner.sample(start, n_samples=64, seed=0, method="ddim", steps=20)
+    assert time.perf_counter() - t0 < 20.0
+    assert plans.shape == (64, planner.horizon, 4)
+    np.testing.assert_array_equal(plans[:, 0], np.tile(np.float32(start), (64, 1)))
+
+
+def test_unguided_plans_stay_in_the_maze_and_spread_out(planner):
+    plans = planner.sample((3.0, 3.0), n_samples=64, seed=1)
+    pts = plans[:, 1:, :2].reshape(-1, 2).astype(float)
+    inside_walls = np.mean([not LAYOUT.is_free_point(x, y, 0.0) for x, y in pts])
+    assert inside_walls < 0.01
+    end_cells = {LAYOUT.cell_of(float(x), float(y)) for x, y in plans[:, -1, :2]}
+    assert len(end_cells) >= 10  # a trained model's fan reaches many cells; a collapsed one does not
+    # Consecutive states agree with the planned velocities (dataset windows: ~0.003 m).
+    dp = plans[:, 1:, :2] - plans[:, :-1, :2]
+    implied = 0.5 * (plans[:, 1:, 2:] + plans[:, :-1, 2:]) * planner.stride * 0.01
+    assert np.linalg.norm(dp - implied, axis=-1).mean() < 0.03
+
+
+def test_shipped_executor_tracks_dataset_trajectories(planner):
+    stream = generate_stream(LAYOUT, GenerateConfig(steps=20_000, seed=123), progress=False)
+    episodes = stream.episodes(1000)
+    flat = FlatEpisodes.from_dataset(OfflineDataset("fresh", [o for o, _ in episodes], [a for _, a in episodes]))
+    windows = PlannerWindows(flat, planner.horizon, planner.stride).sample(40, np.random.default_rng(0))
+    env = PointMazeEnv(LAYOUT)
+    learned = track_waypoints(env, windows, planner.stride, load_executor(SCENE.checkpoint_dir)).mean()
+    pd = track_waypoints(env, windows, planner.stride, PDController()).mean()
+    assert learned < 0.1 and learned < pd, (learned, pd)
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "dog_core", *args], capture_output=True, text=True, timeout=300)
+
+
+def test_sample_cli_writes_plans_in_physical_units(tmp_path):
+    out = tmp_path / "plans.npz"
+    r = run_cli(
+        "sample",
+        "--scene",
+        "maze2d-open",
+        "--start",
+        "1.5",
+        "4",
+        "--samples",
+        "8",
+        "--seed",
+        "2",
+        "--method",
+        "ddim",
+        "--steps",
+        "10",
+        "--out",
+        str(out),
+    )
+    assert r.returncode == 0, r.stderr
+    data = np.load(out)
+    assert data["plans"].shape == (8, 64, 4) and list(data["dims"]) == ["x", "y", "vx", "vy"]
+    np.testing.assert_allclose(data["plans"][:, 0, :2], [[1.5, 4.0]] * 8)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--start", "0", "0"], "inside a wall"),
+        (["--start", "3", "3", "--samples", "0"], "--samples must be >= 1"),
+        (["--start", "3", "3", "--checkpoint", "/nonexistent/ckpt"], "python -m dog_core train"),
+        (["--start", "3", "3", "--method", "ddpm", "--steps", "5"], "DDPM samples all"),
+    ],
+)
+def test_sample_cli_refuses_bad_input(tmp_path, args, message):
+    r = run_cli("sample", *args, "--out", str(tmp_path / "x.npz"))
+    assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_train_cli_refuses_a_missing_dataset(tmp_path, monkeypatch):
+    env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "empty")}
+    r = subprocess.run(
+        [sys.executable, "-m", "dog_core", "train", "--dataset-id", "nobody/nothing-v0", "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert r.returncode == 2 and "not found" in r.stderr and "generate" in r.stderr and "Traceback" not in r.stderr
