@@ -293,12 +293,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="guided (default), rank (unguided best-of-N), pd (PD controller); repeatable",
     )
-    ev.add_argument("--samples", type=int, default=16)
+    ev.add_argument("--samples", type=int, default=8, help="plans per episode per replan (default %(default)s)")
     ev.add_argument("--sample-method", choices=("ddpm", "ddim"), default="ddim")
     ev.add_argument("--steps", type=int, default=10, help="DDIM steps")
     ev.add_argument("--scale", type=float, default=0.1)
     ev.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
-    ev.add_argument("--replan-every", type=int, default=25)
+    ev.add_argument("--replan-every", type=int, default=12)
     ev.add_argument("--checkpoint", default=None)
     ev.add_argument("--json", default=None)
     ev.add_argument("--trajectories", default=None)

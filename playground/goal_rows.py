@@ -83,7 +83,7 @@ def path_of(rows: list[TermRow], dims: tuple[str, ...]) -> list[tuple[float, flo
 
 def with_target(rows: list[TermRow], x: float, y: float) -> list[TermRow]:
     """Set (or add) the reach row's target, keeping its weight."""
-    spec = f"reach:x={x:.3g},y={y:.3g}"
+    spec = f"reach:x={x:.3g},y={y:.3g},at=any"
     for k, row in enumerate(rows):
         if row.kind == "reach":
             return rows[:k] + [replace(row, spec=spec, enabled=True)] + rows[k + 1 :]

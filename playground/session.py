@@ -63,7 +63,7 @@ class Session:
         self.client, self.shared = client, shared
         self.dims = shared.planner.state_dims
         self.lock = threading.RLock()
-        self.rows: list[gr.TermRow] = gr.rows_from_spec("reach:x=5,y=5", self.dims)
+        self.rows: list[gr.TermRow] = gr.rows_from_spec("reach:x=5,y=5,at=any", self.dims)
         self.start = np.array([*PAPER_START, 0.0, 0.0], dtype=np.float32)
         self.state = self.start.copy()
         self.history: list[np.ndarray] = [self.state.copy()]
@@ -74,8 +74,10 @@ class Session:
         self.sim_time = 0.0
         self.env = PointMazeEnv(shared.layout)
         self._rollout_thread: threading.Thread | None = None
-        self._plan_for_rollout: np.ndarray | None = None
-        self._plan_step = 0
+        # The plan the agent follows: its chosen plan and the env step whose state it started from.
+        self._followed: tuple[np.ndarray, int] | None = None
+        self.env_step = 0
+        self._requested_at = -(10**9)
         self._series: dict[str, list[float]] = {"t": []}
         self._nodes: dict[str, object] = {}
         self._n_obstacles_drawn = 0
@@ -205,9 +207,7 @@ class Session:
         x, y = hit
         mode = self.mode.value
         if mode == "target":
-            self._edit_rows(lambda rows: gr.with_target(rows, x, y))
-            if self.running:
-                self._plan_for_rollout = None  # retarget at once
+            self._edit_rows(lambda rows: gr.with_target(rows, x, y))  # replans at once, running or not
         elif mode == "circle":
             self._add_obstacle(Circle(x, y, float(self.radius.value)))
         elif mode == "box":
@@ -245,17 +245,23 @@ class Session:
         )
 
     def refresh(self) -> None:
-        """Redraw goal markers now and request a new plan in the background."""
+        """Redraw goal markers now and request a new plan in the background (latest wins)."""
         self._draw_goal_markers()
-        if not self.running:
-            self.status.content = "planning..."
-            self.worker.submit(self._plan_job)
+        self.status.content = "planning..." + (" (running)" if self.running else "")
+        self.request_plan()
+
+    def request_plan(self) -> None:
+        self._requested_at = self.env_step
+        self.worker.submit(self._plan_job)
 
     def _plan_job(self) -> None:
+        """Plan from the current state; the rollout switches to it, skipping the steps that passed."""
         with self.lock:
             goal = gr.build_goal(self.rows, self.dims)
-            state = self.state.copy()
+            state, step = self.state.copy(), self.env_step
         plan = self._plan(goal, state)
+        with self.lock:
+            self._followed = (plan.best()[0], step)
         self._draw_plan(plan)
 
     def _plan(self, goal, state) -> Plan:
@@ -375,7 +381,8 @@ class Session:
             self.state = self.start.copy()
             self.history = [self.state.copy()]
             self.sim_time = 0.0
-            self._plan_for_rollout = None
+            self._followed = None
+            self.env_step = 0
             self._series = {"t": []}
         self.agent.position = (*self.state[:2], 0.0)
         self._remove("/session/trail")
@@ -417,17 +424,20 @@ class Session:
         self.env.data.qpos[:] = state[:2]
         self.env.data.qvel[:] = state[2:]
         stride = self.shared.planner.stride
-        if self._plan_for_rollout is None or self._plan_step >= int(self.replan.value):
-            plan = self._plan(goal, state)
-            self._plan_for_rollout, self._plan_step = plan.best()[0], 0
-            self._draw_plan(plan)
-        due = min(self._plan_step // stride + 2, self.shared.planner.horizon - 1)
-        waypoint = torch.from_numpy(self._plan_for_rollout[due][None].astype(np.float32))
+        if self._followed is None:  # nothing to follow yet: wait for the first plan
+            self.request_plan()
+            self.worker.wait_idle(timeout=60.0)
+        elif self.env_step - self._requested_at >= int(self.replan.value) and not self.worker.busy:
+            self.request_plan()  # replan in the background; the agent keeps following the last plan
+        with self.lock:
+            plan, planned_at = self._followed
+        due = min((self.env_step - planned_at) // stride + 1, self.shared.planner.horizon - 1)
+        waypoint = torch.from_numpy(plan[due][None].astype(np.float32))
         actor = PDController() if self.actor.value == "PD controller" else self.shared.executor
         act = actor.act(torch.from_numpy(state[None]), waypoint).numpy()[0]
         obs, _, _, _, _ = self.env.step(act)
-        self._plan_step += 1
         with self.lock:
+            self.env_step += 1
             self.state = obs.astype(np.float32)
             self.history.append(self.state.copy())
             self.sim_time += DT
@@ -436,6 +446,7 @@ class Session:
         return target is not None and float(np.hypot(*(self.state[:2] - np.array(target)))) < REACHED
 
     def _draw_rollout(self, goal) -> None:
+        plan_now = self._followed[0]
         self.agent.position = (*self.state[:2], 0.0)
         hist = np.array(self.history)
         if len(hist) >= 2 and len(hist) % 3 == 0:
@@ -446,7 +457,7 @@ class Session:
                 "/session/trail", pts, (90, 170, 255), thickness=0.03
             )
             with torch.no_grad():
-                e = float(goal.energy(torch.from_numpy(self._plan_for_rollout[None])).item()) if goal.terms else 0.0
+                e = float(goal.energy(torch.from_numpy(plan_now[None])).item()) if goal.terms else 0.0
             s = self._series
             s.setdefault("energy", []).append(e)
             s.setdefault("speed", []).append(float(np.hypot(*self.state[2:])))

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from viser import SceneClickEvent
 
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
@@ -95,6 +96,50 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         session.spec_text.value = "reach:x=oops"
         session._apply_spec_text()
         assert session.rows == rows_before and "error" in session.status.content
+
+        # Draw: a circle, a box (two corners), waypoints; each becomes a goal term and a marker.
+        def click(x_, y_):
+            session.on_scene_click(
+                SceneClickEvent(
+                    client=session.client,
+                    client_id=session.client.client_id,
+                    ray_origin=(x_, y_, 10.0),
+                    ray_direction=(0.0, 0.0, -1.0),
+                    screen_pos=(0.5, 0.5),
+                    modifier=None,
+                )
+            )
+
+        session.mode.value = "circle"
+        click(4.0, 2.0)
+        session.mode.value = "box"
+        click(1.5, 1.5)
+        click(2.4, 2.2)
+        session.mode.value = "waypoint"
+        click(2.0, 5.0)
+        click(4.0, 5.0)
+        kinds = [r.kind for r in session.rows]
+        assert kinds.count("avoid") == 2 and "follow" in kinds and "reach" in kinds
+        assert len(gr.obstacles_of(session.rows, session.dims)) == 2
+        assert gr.path_of(session.rows, session.dims) == [(2.0, 5.0), (4.0, 5.0)]
+        assert "avoid:box" in session.spec_text.value and "follow:path=2 5|4 5" in session.spec_text.value
+        click(9.0, 9.0)  # off the floor: refused, nothing changes
+        assert gr.path_of(session.rows, session.dims) == [(2.0, 5.0), (4.0, 5.0)]
+        session.mode.value = "circle"
+        click(float(session.state[0]), float(session.state[1]))  # would cover the agent: refused
+        assert len(gr.obstacles_of(session.rows, session.dims)) == 2
+        session._set_row(0, weight=3.0)
+        assert "w=3" in session.spec_text.value
+        assert session.worker.wait_idle(120) and session.last_plan is not None
+        session._edit_rows(lambda rows: gr.without_kind(gr.without_kind(rows, "avoid"), "follow"))
+        session.mode.value = "target"
+        assert session.worker.wait_idle(120)
+        # Step advances the physics by one env step.
+        session.step_once()
+        assert session.env_step == 1 and len(session.history) == 2
+        session.reset()
+        assert session.env_step == 0 and np.allclose(session.state, session.start)
+        assert session.worker.wait_idle(120)
         # Run: the agent executes in MuJoCo with closed-loop replanning until it reaches the target.
         session.run()
         assert wait_for(lambda: not session.running, 120), "the rollout never finished"

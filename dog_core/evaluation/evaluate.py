@@ -8,13 +8,14 @@ learned executor), `rank` (unguided samples, best of N by energy: what guidance 
 
 from __future__ import annotations
 
+import textwrap
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from dog_core.envs.point_maze import PointMazeEnv
 from dog_core.errors import DogError
-from dog_core.evaluation.scenarios import SUCCESS_RADIUS, Scenario
+from dog_core.evaluation.scenarios import Scenario
 from dog_core.goals import parse_goal
 from dog_core.models.executor import PDController
 from dog_core.planning.agent import Agent, AgentConfig, Rollout
@@ -69,9 +70,8 @@ def evaluate_scenario(
     agent = Agent(planner, actor, env, goal, settings, agent_config)
     starts = np.tile(np.array(start, dtype=np.float64), (episodes, 1))
     done_fn = None
-    if scenario.target is not None:  # an episode with a target ends on arrival, like D4RL's maze2d
-        target = np.array(scenario.target, dtype=np.float32)
-        done_fn = lambda states: np.linalg.norm(states[:, :2] - target, axis=1) < SUCCESS_RADIUS  # noqa: E731
+    if scenario.stop_on_success:  # episodes end on arrival, like D4RL's maze2d
+        done_fn = lambda states: scenario.succeeded(states[:, :2])  # noqa: E731
     rollout = agent.run(starts, seed=seed, done_fn=done_fn)
     final = final_positions(rollout.states)
     lengths = path_lengths(rollout.states)
@@ -137,7 +137,8 @@ def plot_results(results: list[ScenarioResult], layout, path: str, drawn: int = 
         ax.scatter([states[0, 0, 0]], [states[0, 0, 1]], marker="*", s=200, c="limegreen", edgecolors="k", zorder=4)
         rate = res.metrics.get("success_rate")
         title = res.scenario.name + (f" ({100 * rate:.0f}%)" if rate is not None else "")
-        ax.set_title(f"{title}\n{res.scenario.goal or 'no goal'}", fontsize=8)
+        goal_text = "\n".join(textwrap.wrap(res.scenario.goal or "no goal", 48))
+        ax.set_title(f"{title}\n{goal_text}", fontsize=8)
         rows_, cols_ = layout.shape
         ax.set_xlim(-0.5, rows_ - 0.5)
         ax.set_ylim(-0.5, cols_ - 0.5)

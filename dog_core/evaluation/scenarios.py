@@ -28,6 +28,8 @@ class Scenario:
     """The point whose final distance < 0.5 counts as success, where there is one."""
     success: str = ""
     """One line saying what success means, for the JSON."""
+    stop_on_success: bool = False
+    """End an episode as soon as its success test holds (arrival), like D4RL's maze2d."""
 
     def succeeded(self, final_xy: np.ndarray) -> np.ndarray | None:
         """Per-episode success from final positions [E, 2], or None where the scenario has no test."""
@@ -48,35 +50,53 @@ _SUCCESS: dict[str, Callable[[Scenario, np.ndarray], np.ndarray]] = {
     "direction": lambda s, xy: (xy[:, 0] > PAPER_START[0]) & (xy[:, 1] < PAPER_START[1]),
 }
 
-# The impassable cells of the zero-shot case: a wall across x = 4 leaving gaps at both ends.
-ZERO_SHOT_BOX = "box,x0=3.5,y0=1.5,x1=4.5,y1=4.5"
+# The impassable cells of the zero-shot case: cells (4, 3) and (4, 4), between the start and the goal.
+ZERO_SHOT_BOX = "box,x0=3.5,y0=2.5,x1=4.5,y1=4.5"
 HYBRID_FIRE = "circle,cx=4,cy=4,r=0.6"
 
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
         Scenario("unintentional", "", success="none: the unguided plan distribution"),
-        Scenario("to-destination", "reach:x=5,y=5", target=(5.0, 5.0), success="final distance to (5, 5) < 0.5"),
+        Scenario(
+            "to-destination",
+            "reach:x=5,y=5,at=any",
+            target=(5.0, 5.0),
+            success="distance to (5, 5) < 0.5 (the episode ends on arrival)",
+            stop_on_success=True,
+        ),
         Scenario("stay-close", "stay_close", success="none: compare path length with unintentional"),
         Scenario("move-faraway", "move_far", success="none: compare path length with unintentional"),
         Scenario(
             "direction", "direction:dx=1,dy=-1", success="final position in the right-bottom quadrant (x > 3, y < 3)"
         ),
-        Scenario("partial-x1", "partial:x=1", success="|x_end - 1| <= 0.3"),
-        Scenario("partial-x5", "partial:x=5", success="|x_end - 5| <= 0.3"),
+        Scenario(
+            "partial-x1",
+            "partial:x=1,at=any",
+            success="|x - 1| <= 0.3 (the episode ends on arrival)",
+            stop_on_success=True,
+        ),
+        Scenario(
+            "partial-x5",
+            "partial:x=5,at=any",
+            success="|x - 5| <= 0.3 (the episode ends on arrival)",
+            stop_on_success=True,
+        ),
         Scenario(
             "zero-shot",
-            f"reach:x=5,y=3 ; avoid:{ZERO_SHOT_BOX},w=20",
+            f"reach:x=5,y=3,at=any ; avoid:{ZERO_SHOT_BOX},margin=0.25,w=20",
             obstacles=(ZERO_SHOT_BOX,),
             target=(5.0, 3.0),
-            success="final distance to (5, 3), behind impassable cells, < 0.5",
+            success="distance to (5, 3), behind impassable cells, < 0.5 without touching them",
+            stop_on_success=True,
         ),
         Scenario(
             "hybrid",
-            f"reach:x=5,y=5 ; avoid:{HYBRID_FIRE},w=20",
+            f"reach:x=5,y=5,at=any ; avoid:{HYBRID_FIRE},margin=0.25,w=20",
             obstacles=(HYBRID_FIRE,),
             target=(5.0, 5.0),
-            success="final distance to (5, 5) < 0.5 while avoiding the fire at (4, 4)",
+            success="distance to (5, 5) < 0.5 without touching the fire at (4, 4)",
+            stop_on_success=True,
         ),
     )
 }

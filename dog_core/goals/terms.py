@@ -195,6 +195,7 @@ class Avoid(GoalTerm):
 
     def params_spec(self) -> str:
         extra = "" if self.form == "smooth" else f",form={self.form}"
+        extra += "" if self.margin == 0.1 else f",margin={self.margin:g}"
         return self.shape.to_spec() + extra
 
 

@@ -28,8 +28,9 @@ class AgentConfig:
 
     replan_every: int = 8
     """Env steps between replans."""
-    lookahead: int = 1
-    """Plan steps past the one due that the waypoint is taken from."""
+    lookahead: int = 0
+    """Plan steps past the one due that the waypoint is taken from. 0: the next plan state,
+    1..k env steps ahead, which is the range of Δ the executor was trained on (T_a = k)."""
     max_steps: int = 300
 
     def __post_init__(self) -> None:
