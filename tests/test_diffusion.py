@@ -76,7 +76,7 @@ def test_ddim_schedule_and_bad_settings():
     with pytest.raises(DogError, match="unknown sampling method"):
         d.timesteps("euler", None)
     with pytest.raises(DogError, match="predict"):
-        DiffusionConfig(predict="v")
+        DiffusionConfig(predict="score")
 
 
 def test_unet_shapes_and_config_checks():

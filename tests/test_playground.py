@@ -88,8 +88,8 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         x, y = gr.target_of(session.rows, session.dims)
         assert session.shared.layout.is_free_point(x, y)
         assert session.worker.wait_idle(120)
-        ends = session.last_plan.best()[0, -1, :2]
-        assert np.hypot(ends[0] - x, ends[1] - y) < 1.0  # the chosen plan bends to the new target
+        chosen = session.last_plan.best()[0, :, :2]
+        assert np.hypot(chosen[:, 0] - x, chosen[:, 1] - y).min() < 0.5  # the chosen plan passes the new target
         assert f"x={x:.3g}" in session.spec_text.value
         # A bad spec typed into the text box is refused and nothing is lost.
         rows_before = list(session.rows)

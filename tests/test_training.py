@@ -38,11 +38,12 @@ def tiny_planner(steps: int, save_every: int = 1000) -> PlannerTrainConfig:
 
 
 def test_planner_loss_falls(small_dataset, tmp_path):
-    result = train_planner(SCENE, small_dataset, tiny_planner(300), tmp_path, progress=False)
+    result = train_planner(SCENE, small_dataset, tiny_planner(400), tmp_path, progress=False)
     first, last = np.mean(result.losses[:30]), np.mean(result.losses[-30:])
-    assert last < 0.6 * first, (first, last)
+    # v-prediction's loss keeps an irreducible part at high noise; a broken loop stays near `first`.
+    assert last < 0.8 * first, (first, last)
     planner = DiffusionPlanner.load(tmp_path)
-    assert planner.meta["train_steps"] == 300 and planner.meta["dataset_id"] == "test/small-v0"
+    assert planner.meta["train_steps"] == 400 and planner.meta["dataset_id"] == "test/small-v0"
     assert planner.horizon == 16 and planner.stride == 2
 
 
