@@ -62,21 +62,22 @@ def _data_meta(scene: Scene, dataset: OfflineDataset, normalizer: LimitsNormaliz
     }
 
 
-def _check_dataset(scene: Scene, dataset: OfflineDataset) -> None:
+def _prepare(scene: Scene, dataset: OfflineDataset) -> tuple[FlatEpisodes, LimitsNormalizer]:
+    """Check the dataset fits the scene; flatten it and fit the normaliser both networks share."""
     if dataset.state_dim != scene.state_dim:
         raise DogError(
             f"dataset {dataset.dataset_id!r} has {dataset.state_dim}-dim states; scene {scene.name!r} "
             f"expects {scene.state_dim} ({', '.join(scene.state_dims)})"
         )
+    flat = FlatEpisodes.from_dataset(dataset)
+    return flat, LimitsNormalizer.fit(flat.states)
 
 
 def train_planner(
     scene: Scene, dataset: OfflineDataset, config: PlannerTrainConfig, out_dir: str | Path, progress: bool = True
 ) -> LoopResult:
     """Fit the normaliser, then train the diffusion planner on windows of the dataset."""
-    _check_dataset(scene, dataset)
-    flat = FlatEpisodes.from_dataset(dataset)
-    normalizer = LimitsNormalizer.fit(flat.states)
+    flat, normalizer = _prepare(scene, dataset)
     windows = PlannerWindows(flat, config.horizon, config.stride)
     torch.manual_seed(config.loop.seed)
     model = TemporalUnet(config.unet)
@@ -105,9 +106,7 @@ def train_executor(
     scene: Scene, dataset: OfflineDataset, config: ExecutorTrainConfig, out_dir: str | Path, progress: bool = True
 ) -> LoopResult:
     """Train the HER-style executor on (s, a, s') pairs with Δ ~ Uniform(1..T_a)."""
-    _check_dataset(scene, dataset)
-    flat = FlatEpisodes.from_dataset(dataset)
-    normalizer = LimitsNormalizer.fit(flat.states)
+    flat, normalizer = _prepare(scene, dataset)
     ex = config.executor
     if ex.state_dim != scene.state_dim or ex.action_dim != len(scene.action_dims):
         raise DogError(f"executor sizes {ex.state_dim}/{ex.action_dim} do not fit scene {scene.name!r}")
