@@ -36,7 +36,6 @@ class Playground:
         hint = TRAIN_HINT.format(scene=scene.name, dataset=scene.default_dataset_id, out=directory)
         layout = get_layout(scene.layout)
         self.shared = Shared(
-            scene=scene,
             layout=layout,
             planner=DiffusionPlanner.load(directory, hint=hint),
             executor=load_executor(directory, hint=hint),

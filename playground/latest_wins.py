@@ -20,14 +20,11 @@ class LatestWins:
         self._busy = False
         self._stopped = False
         self._on_error = on_error
-        self.superseded = 0
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
     def submit(self, job: Callable[[], None]) -> None:
         with self._cv:
-            if self._pending is not None:
-                self.superseded += 1
             self._pending = job
             self._cv.notify()
 

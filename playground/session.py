@@ -34,9 +34,8 @@ REACHED = 0.5
 
 @dataclass
 class Shared:
-    """What every session uses read-only: the scene, layout, planner and executor (loaded once)."""
+    """What every session uses read-only: the layout, planner and executor (loaded once)."""
 
-    scene: object
     layout: object
     planner: object
     executor: object
