@@ -87,9 +87,13 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         assert wait_for(lambda: gr.target_of(session.rows, session.dims) != before, 20), "click did not set a target"
         x, y = gr.target_of(session.rows, session.dims)
         assert session.shared.layout.is_free_point(x, y)
+
+        def passes_target() -> bool:  # the click's replan may still be on its way: wait for it
+            chosen = session.last_plan.best()[0, :, :2]
+            return bool(np.hypot(chosen[:, 0] - x, chosen[:, 1] - y).min() < 0.5)
+
+        assert wait_for(passes_target, 120), "the chosen plan never bent to the new target"
         assert session.worker.wait_idle(120)
-        chosen = session.last_plan.best()[0, :, :2]
-        assert np.hypot(chosen[:, 0] - x, chosen[:, 1] - y).min() < 0.5  # the chosen plan passes the new target
         assert f"x={x:.3g}" in session.spec_text.value
         # A bad spec typed into the text box is refused and nothing is lost.
         rows_before = list(session.rows)
