@@ -1,4 +1,4 @@
-"""Start the DOG playground: `python launch.py [--host 127.0.0.1] [--port 8080] [--scene maze2d-open]`."""
+"""Start the DOG playground: `python launch.py [--host 127.0.0.1] [--port 8080] [--record PATH.rrd]`."""
 
 from __future__ import annotations
 
@@ -12,12 +12,25 @@ def main() -> int:
     parser.add_argument("--port", type=int, default=8080)
     parser.add_argument("--scene", default="maze2d-open")
     parser.add_argument("--checkpoint", default=None, help="checkpoint dir (default: the scene's shipped one)")
+    parser.add_argument("--record", default=None, metavar="PATH.rrd", help="record the whole session to a rerun file")
+    parser.add_argument("--rollouts-dir", default="rollouts", help="where every UI rollout is written (%(default)s)")
+    parser.add_argument("--recordings-dir", default="recordings", help="where the Record toggle writes (%(default)s)")
     args = parser.parse_args()
     from dog_core.errors import DogError
     from playground.app import PlaygroundConfig, run
 
     try:
-        run(PlaygroundConfig(host=args.host, port=args.port, scene=args.scene, checkpoint=args.checkpoint))
+        run(
+            PlaygroundConfig(
+                host=args.host,
+                port=args.port,
+                scene=args.scene,
+                checkpoint=args.checkpoint,
+                record=args.record,
+                rollouts_dir=args.rollouts_dir,
+                recordings_dir=args.recordings_dir,
+            )
+        )
     except DogError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

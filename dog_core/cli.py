@@ -151,7 +151,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from dog_core.envs import get_layout
-    from dog_core.evaluation.evaluate import METHODS, evaluate_scenario, plot_results
+    from dog_core.evaluation.evaluate import METHODS, plot_results
     from dog_core.evaluation.scenarios import PAPER_START, Scenario, get_scenarios
     from dog_core.goals import parse_goal
     from dog_core.goals.terms import Reach
@@ -187,24 +187,19 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         samples=args.samples, method=args.sample_method, steps=args.steps, scale=args.scale, grad_norm=args.grad_norm
     )
     agent_cfg = AgentConfig(replan_every=args.replan_every, max_steps=args.max_steps)
+    recorder = _open_recorder(args.record, scene, planner, layout) if args.record else None
     results, report = [], {}
-    for sc in scenarios:
-        for method in methods:
-            t0 = time.perf_counter()
-            res = evaluate_scenario(
-                planner, executor, layout, sc, args.episodes, start, settings, agent_cfg, method=method, seed=args.seed
-            )
-            res.metrics["seconds"] = time.perf_counter() - t0
-            results.append(res)
-            report.setdefault(sc.name, {})[method] = res.metrics
-            m = res.metrics
-            rate = f"{100 * m['success_rate']:.0f}%" if "success_rate" in m else "-"
-            print(
-                f"{sc.name:15s} {method:7s} success {rate:>5s}  path {m['path_length_mean']:.2f}  "
-                f"end {np.round(m['endpoint_mean'], 2).tolist()} +- {np.round(m['endpoint_std'], 2).tolist()}  "
-                f"contact {100 * m['obstacle_contact_rate']:.0f}%  plan p50 {m['plan_latency_ms_p50']:.0f} ms  "
-                f"({m['seconds']:.0f} s)"
-            )
+    try:
+        for sc in scenarios:
+            for method in methods:
+                results.append(
+                    _evaluate_one(planner, executor, layout, sc, method, start, settings, agent_cfg, args, recorder)
+                )
+                report.setdefault(sc.name, {})[method] = results[-1].metrics
+    finally:
+        if recorder is not None:
+            recorder.close()
+            print(f"recording: {recorder.failed or recorder.path}", file=sys.stderr if recorder.failed else sys.stdout)
     report_all = {
         "scene": scene.name,
         "checkpoint": str(directory),
@@ -230,6 +225,59 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     except OSError as e:
         raise DogError(f"cannot write results: {e}") from None
     return 0
+
+
+def _open_recorder(path: str, scene, planner, layout):
+    """A recorder for `evaluate --record`, refusing a bad path before anything runs."""
+    from dog_core.envs.point_maze import PointMazeEnv
+    from dog_core.recording import RerunRecorder
+
+    rec = RerunRecorder(
+        path,
+        scene=scene.name,
+        checkpoint=planner.checkpoint_id,
+        model=PointMazeEnv(layout).model,
+        bounds=layout.bounds,
+        recording_name=f"evaluate {scene.name}",
+        trail_every=10,
+    )
+    print(f"recording every episode to {path}")
+    return rec
+
+
+def _evaluate_one(planner, executor, layout, sc, method, start, settings, agent_cfg, args, recorder):
+    """One scenario x method, timed and printed as one line."""
+    import numpy as np
+
+    from dog_core.evaluation.evaluate import evaluate_scenario
+
+    t0 = time.perf_counter()
+    res = evaluate_scenario(
+        planner,
+        executor,
+        layout,
+        sc,
+        args.episodes,
+        start,
+        settings,
+        agent_cfg,
+        method=method,
+        seed=args.seed,
+        recorder=recorder,
+    )
+    res.metrics["seconds"] = time.perf_counter() - t0
+    m = res.metrics
+    rate = f"{100 * m['success_rate']:.0f}%" if "success_rate" in m else "-"
+    print(
+        f"{sc.name:15s} {method:7s} success {rate:>5s}  path {m['path_length_mean']:.2f}  "
+        f"end {np.round(m['endpoint_mean'], 2).tolist()} +- {np.round(m['endpoint_std'], 2).tolist()}  "
+        f"contact {100 * m['obstacle_contact_rate']:.0f}%  plan p50 {m['plan_latency_ms_p50']:.0f} ms  "
+        f"({m['seconds']:.0f} s)",
+        flush=True,
+    )
+    if res.rollout.recording_error:
+        print(f"warning: {res.rollout.recording_error}; evaluation goes on without recording", file=sys.stderr)
+    return res
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -269,7 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--samples", type=int, default=64)
     sa.add_argument("--seed", type=int, default=0)
     sa.add_argument("--method", choices=("ddpm", "ddim"), default="ddpm")
-    sa.add_argument("--steps", type=int, default=None, help="DDIM steps (default: all)")
+    sa.add_argument(
+        "--steps", type=int, default=None, help="reverse steps, evenly spaced (default 100, or all if fewer)"
+    )
     sa.add_argument("--goal", default=None, help="goal spec, e.g. 'reach:x=5,y=5 ; avoid:circle,cx=4,cy=4,r=0.6'")
     sa.add_argument("--scale", type=float, default=0.1, help="guidance scale (default %(default)s)")
     sa.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
@@ -303,6 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", default=None)
     ev.add_argument("--trajectories", default=None)
     ev.add_argument("--plot", default=None)
+    ev.add_argument("--record", default=None, metavar="OUT.rrd", help="log every episode to a rerun recording")
     ev.set_defaults(func=_cmd_evaluate)
     return parser
 
@@ -326,6 +377,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         after = {
             "generate": "no dataset was written",
             "train": "rerun the same command to resume from the last periodic checkpoint",
+            "evaluate": "no results were written; a --record file holds the episodes run so far",
         }.get(args.command, "nothing was written")
         print(f"\ninterrupted: {args.command} stopped; {after}", file=sys.stderr)
         return 130

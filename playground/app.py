@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+import signal
+import sys
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import viser
 
 from dog_core.envs import get_layout
 from dog_core.envs.point_maze import PointMazeEnv
+from dog_core.errors import DogError
 from dog_core.models.executor import load_executor
 from dog_core.planning.planner import TRAIN_HINT, DiffusionPlanner
+from dog_core.recording import RerunRecorder
 from dog_core.scenes import get_scene
 from playground.session import Session, Shared
 from playground.world_meshes import WALL_RGB, floor_mesh, geoms_mesh
@@ -25,6 +30,12 @@ class PlaygroundConfig:
     port: int = 8080
     scene: str = "maze2d-open"
     checkpoint: str | None = None
+    record: str | None = None
+    """Record the whole server session (every tab) to this .rrd from the start."""
+    rollouts_dir: str = "rollouts"
+    """Every rollout run in the UI is written here, recorded or not."""
+    recordings_dir: str = "recordings"
+    """Where the UI's Record toggle writes its timestamped files."""
 
 
 class Playground:
@@ -35,14 +46,39 @@ class Playground:
         directory = config.checkpoint or scene.checkpoint_dir
         hint = TRAIN_HINT.format(scene=scene.name, dataset=scene.default_dataset_id, out=directory)
         layout = get_layout(scene.layout)
+        planner = DiffusionPlanner.load(directory, hint=hint)
+        model = PointMazeEnv(layout).model
+
+        def make_recorder(path: Path, name: str) -> RerunRecorder:
+            return RerunRecorder(
+                path,
+                scene=scene.name,
+                checkpoint=planner.checkpoint_id,
+                model=model,
+                bounds=layout.bounds,
+                recording_name=name,
+            )
+
+        recorder = None
+        if config.record:
+            try:
+                recorder = make_recorder(Path(config.record), f"playground session {time.strftime('%Y-%m-%d %H:%M')}")
+                print(f"recording the session to {config.record}")
+            except DogError as e:
+                print(f"warning: {e}; the playground runs without recording", file=sys.stderr)
         self.shared = Shared(
             layout=layout,
-            planner=DiffusionPlanner.load(directory, hint=hint),
+            planner=planner,
             executor=load_executor(directory, hint=hint),
             plan_lock=threading.Lock(),
+            make_recorder=make_recorder,
+            rollouts_dir=Path(config.rollouts_dir),
+            recordings_dir=Path(config.recordings_dir),
+            recorder=recorder,
         )
         self.server = viser.ViserServer(host=config.host, port=config.port, label="DOG Playground")
         self.sessions: dict[int, Session] = {}
+        self._stopped = False
         self._draw_world(layout)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -75,15 +111,26 @@ class Playground:
         return f"http://{self.server.get_host()}:{self.server.get_port()}"
 
     def stop(self) -> None:
+        """Close every session (flushing its files), the shared recording, then the server (idempotent)."""
+        if self._stopped:
+            return
+        self._stopped = True
         for s in list(self.sessions.values()):
             s.close()
+        if self.shared.recorder is not None:
+            self.shared.recorder.close()
         self.server.stop()
 
 
+def _interrupt(signum, frame):  # SIGTERM ends the server like Ctrl-C: files flushed, then exit
+    raise KeyboardInterrupt
+
+
 def run(config: PlaygroundConfig) -> None:
-    """Serve until Ctrl-C."""
+    """Serve until Ctrl-C or SIGTERM."""
     app = Playground(config)
-    print(f"DOG playground on {app.url}  (Ctrl-C to stop)")
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    print(f"DOG playground on {app.url}  (Ctrl-C to stop)", flush=True)
     try:
         while True:
             time.sleep(1.0)
@@ -91,3 +138,6 @@ def run(config: PlaygroundConfig) -> None:
         pass
     finally:
         app.stop()
+        signal.signal(signal.SIGTERM, previous)
+        if app.shared.recorder is not None:
+            print(f"session recorded to {app.shared.recorder.path}", flush=True)

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -22,8 +24,10 @@ from dog_core.errors import DogError
 from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
 from dog_core.models.executor import PDController
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
+from dog_core.recording import RerunRecorder, energy_colors
 from dog_core.shapes import Box, Circle
 from playground import goal_rows as gr
+from playground.session_recording import SessionRecording
 from playground.world_meshes import ray_floor_hit
 
 PLAN_Z = 0.02
@@ -34,23 +38,18 @@ REACHED = 0.5
 
 @dataclass
 class Shared:
-    """What every session uses read-only: the layout, planner and executor (loaded once)."""
+    """What every session uses: the layout, planner and executor (loaded once), and recording."""
 
     layout: object
     planner: object
     executor: object
     plan_lock: threading.Lock
-
-
-def energy_colors(energy: np.ndarray) -> np.ndarray:
-    """Per-plan RGB (uint8) from energies: low = yellow, high = purple (viridis)."""
-    import matplotlib
-
-    e = np.where(np.isfinite(energy), energy, np.nan)
-    lo, hi = np.nanmin(e), np.nanmax(e)
-    t = np.zeros_like(e) if not hi > lo else (e - lo) / (hi - lo)
-    rgb = matplotlib.colormaps["viridis"](1.0 - np.nan_to_num(t, nan=1.0))[:, :3]
-    return (rgb * 255).astype(np.uint8)
+    make_recorder: Callable[[Path, str], RerunRecorder]
+    """Opens a recorder of this scene at a path, with a recording name."""
+    rollouts_dir: Path
+    recordings_dir: Path
+    recorder: RerunRecorder | None = None
+    """The server-wide `--record` file, if any."""
 
 
 class Session:
@@ -82,6 +81,18 @@ class Session:
         self._n_obstacles_drawn = 0
         self._syncing = False
         self.worker = LatestWins(f"plan-{client.client_id}", on_error=self.show_error)
+        self.recording = SessionRecording(
+            client.client_id,
+            shared.make_recorder,
+            shared.recorder,
+            shared.rollouts_dir,
+            shared.recordings_dir,
+            on_error=self._recording_error,
+        )
+        self._in_force: dict[str, float] = {}
+        self._logged_spec: str | None = None
+        self._logged_obstacles: list = []
+        self._stop_reason = "paused"
         self._build_gui()
         self._draw_static()
         self.refresh()
@@ -109,6 +120,7 @@ class Session:
             self.actor = gui.add_dropdown("Actor", ["executor", "PD controller"], initial_value="executor")
         with gui.add_folder("Run"):
             run, pause, step, reset = (gui.add_button(n) for n in ("Run", "Pause", "Step", "Reset"))
+            self.record = gui.add_checkbox("Record session", False, hint="record to a new .rrd; download it on stop")
             self.status = gui.add_markdown("ready")
             self.legend = gui.add_markdown("")
             self.energy_plot = gui.add_uplot(
@@ -136,6 +148,7 @@ class Session:
         pause.on_click(lambda _: self.pause())
         step.on_click(lambda _: self.step_once())
         reset.on_click(lambda _: self.reset())
+        self.record.on_update(lambda _: self._toggle_recording())
         self.client.scene.on_click()(self.on_scene_click)
 
     def _rebuild_term_rows(self) -> None:
@@ -245,6 +258,7 @@ class Session:
 
     def refresh(self) -> None:
         """Redraw goal markers now and request a new plan in the background (latest wins)."""
+        self._log_goal_changes()
         self._draw_goal_markers()
         self.status.content = "planning..." + (" (running)" if self.running else "")
         self.request_plan()
@@ -259,8 +273,11 @@ class Session:
             goal = gr.build_goal(self.rows, self.dims)
             state, step = self.state.copy(), self.env_step
         plan = self._plan(goal, state)
+        c = int(plan.chosen[0])
         with self.lock:
             self._followed = (plan.best()[0], step)
+            self._in_force = {"total": float(plan.energy[0, c])} | {k: float(v[0, c]) for k, v in plan.terms.items()}
+        self.recording.replan(step, plan, goal.to_spec(), self.settings().describe())
         self._draw_plan(plan)
 
     def _plan(self, goal, state) -> Plan:
@@ -360,11 +377,52 @@ class Session:
         msg = str(e) if isinstance(e, DogError) else f"{type(e).__name__}: {e}"
         self.client.add_notification("Error", msg, auto_close_seconds=6.0, color="red")
         self.status.content = f"error: {msg}"
+        self.recording.event(self.env_step, f"error shown: {msg}", level="ERROR")
+
+    # -- recording -----------------------------------------------------------------------------
+    def _recording_error(self, msg: str) -> None:
+        """A recorder failed: say so once; the session goes on without that file."""
+        self.client.add_notification("Recording stopped", msg, auto_close_seconds=8.0, color="yellow")
+        if self.recording.toggled is None and self.record.value:
+            self.record.value = False
+
+    def _log_goal_changes(self) -> None:
+        with self.lock:
+            spec = gr.spec_of(self.rows, self.dims)
+            obstacles = gr.obstacles_of(self.rows, self.dims) if self.solid.value else []
+        if spec != self._logged_spec:
+            self._logged_spec = spec
+            self.recording.event(self.env_step, f"goal: {spec or '(none)'}")
+        if obstacles != self._logged_obstacles:
+            self._logged_obstacles = obstacles
+            self.recording.obstacles(self.env_step, obstacles)
+
+    def _toggle_recording(self) -> None:
+        if self.record.value and self.recording.toggled is None:
+            path = self.recording.start_toggle()
+            if path is None:
+                self.record.value = False
+                return
+            self._logged_spec, self._logged_obstacles = None, []
+            self._log_goal_changes()  # the file starts with the goal and obstacles in force
+            self.recording.step(self.env_step, self.state, None, self._in_force)
+            self.client.add_notification("Recording", f"to {path}", auto_close_seconds=4.0)
+        elif not self.record.value and self.recording.toggled is not None:
+            path = self.recording.stop_toggle()
+            if path is not None:
+                self.client.send_file_download(path.name, path.read_bytes())
+                self.client.add_notification("Recording saved", f"{path} (downloading)", auto_close_seconds=6.0)
 
     # -- rollouts ------------------------------------------------------------------------------
     def run(self) -> None:
         if self.running:
             return
+        with self.lock:
+            obstacles = gr.obstacles_of(self.rows, self.dims) if self.solid.value else []
+            spec = gr.spec_of(self.rows, self.dims)
+        plan = self.last_plan if self._followed is not None else None
+        self.recording.start_rollout(self.env_step, self.state, spec, obstacles, plan, self.settings().describe())
+        self._stop_reason = "paused"
         self.running = True
         self._rollout_thread = threading.Thread(target=self._rollout_loop, daemon=True)
         self._rollout_thread.start()
@@ -373,9 +431,12 @@ class Session:
         self.running = False
 
     def reset(self) -> None:
+        self._stop_reason = "reset"
         self.running = False
         if self._rollout_thread is not None:
             self._rollout_thread.join(timeout=5.0)
+        self.recording.event(self.env_step, "reset")
+        self.recording.new_episode()
         with self.lock:
             self.state = self.start.copy()
             self.history = [self.state.copy()]
@@ -385,6 +446,8 @@ class Session:
             self._series = {"t": []}
         self.agent.position = (*self.state[:2], 0.0)
         self._remove("/session/trail")
+        self._logged_spec, self._logged_obstacles = None, []
+        self.recording.step(0, self.state, None, {})
         self.refresh()
 
     def step_once(self) -> None:
@@ -403,14 +466,21 @@ class Session:
                         auto_close_seconds=5.0,
                         color="green",
                     )
+                    self.recording.event(self.env_step, f"target reached in {self.sim_time:.2f} s")
+                    self._stop_reason = "target reached"
                     self.running = False
                     break
                 lag = self.sim_time - (time.perf_counter() - t_start)
                 if lag > 0:
                     time.sleep(lag)
         except BaseException as e:  # noqa: BLE001 - report, never crash the server
+            self._stop_reason = f"error: {e}"
             self.show_error(e)
             self.running = False
+        finally:
+            path = self.recording.end_rollout(self.env_step, self._stop_reason)
+            if path is not None:
+                self.status.content += f"  \nrollout saved: {path}"
 
     def _advance(self) -> bool:
         """One env step with closed-loop replanning; returns whether the target is reached."""
@@ -440,6 +510,8 @@ class Session:
             self.state = obs.astype(np.float32)
             self.history.append(self.state.copy())
             self.sim_time += DT
+            energies = dict(self._in_force)
+        self.recording.step(self.env_step, self.state, act, energies)
         self._draw_rollout(goal)
         target = gr.target_of(self.rows, self.dims)
         return target is not None and float(np.hypot(*(self.state[:2] - np.array(target)))) < REACHED
@@ -466,5 +538,9 @@ class Session:
             self.speed_plot.data = (t, np.array(s["speed"]))
 
     def close(self) -> None:
+        self._stop_reason = "tab closed"
         self.running = False
+        if self._rollout_thread is not None:
+            self._rollout_thread.join(timeout=5.0)
         self.worker.stop()
+        self.recording.close(self.env_step)

@@ -73,6 +73,8 @@ def test_ddim_schedule_and_bad_settings():
     assert len(s) == 10 and s[0] == 99 and s[-1] == 0
     with pytest.raises(DogError, match="DDIM steps"):
         d.timesteps("ddim", 500)
+    big = GaussianDiffusion(DiffusionConfig(n_steps=1000))
+    assert len(big.timesteps("ddpm", None)) == 100 and len(big.timesteps("ddpm", 1000)) == 1000
     with pytest.raises(DogError, match="unknown sampling method"):
         d.timesteps("euler", None)
     with pytest.raises(DogError, match="predict"):
@@ -87,3 +89,16 @@ def test_unet_shapes_and_config_checks():
     assert n_down_blocks == 6  # the paper's appendix: 6 residual blocks on the way down
     with pytest.raises(DogError, match="groups"):
         UnetConfig(dim=12, groups=8)
+
+
+@pytest.mark.parametrize(("t", "t_prev"), [(10, 9), (500, 400), (999, 0)])
+def test_respaced_ddpm_step_keeps_the_forward_marginal(t, t_prev):
+    """Given the true x0, one ancestral step t -> t_prev from x_t ~ q(x_t | x0) must land on
+    q(x_t_prev | x0) = N(sqrt(abar_s) x0, 1 - abar_s): wrong posterior coefficients would not."""
+    d = GaussianDiffusion(DiffusionConfig(n_steps=1000))
+    gen = torch.Generator().manual_seed(0)
+    x0 = torch.full((20000, 1, 1), 0.7)
+    x_t = d.q_sample(x0, torch.full((20000,), t), torch.randn(x0.shape, generator=gen))
+    x_s = d.ddpm_step(x_t, x0, t, t_prev, gen)
+    assert abs(x_s.mean().item() - d.sqrt_abar[t_prev].item() * 0.7) < 0.02
+    assert abs(x_s.var().item() - (1 - d.abar[t_prev].item())) < 0.03 * (1 - d.abar[t_prev].item()) + 1e-4

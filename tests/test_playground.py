@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import column_values, read_rrd
 from viser import SceneClickEvent
 
 from playground import goal_rows as gr
@@ -62,9 +63,16 @@ def test_goal_rows_are_the_single_source_of_truth():
 
 
 @pytest.fixture(scope="module")
-def app():
-    port = free_port()
-    playground = Playground(PlaygroundConfig(port=port))
+def app(tmp_path_factory):
+    out = tmp_path_factory.mktemp("recordings")
+    playground = Playground(
+        PlaygroundConfig(
+            port=free_port(),
+            record=str(out / "session.rrd"),
+            rollouts_dir=str(out / "rollouts"),
+            recordings_dir=str(out / "toggled"),
+        )
+    )
     yield playground
     playground.stop()
 
@@ -144,11 +152,28 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         session.reset()
         assert session.env_step == 0 and np.allclose(session.state, session.start)
         assert session.worker.wait_idle(120)
-        # Run: the agent executes in MuJoCo with closed-loop replanning until it reaches the target.
+        # Record toggle on, then Run: the agent executes in MuJoCo with closed-loop replanning
+        # until it reaches the target; the rollout gets its own file, the toggle another.
+        session.record.value = True
+        session._toggle_recording()
+        assert session.recording.toggled is not None
         session.run()
         assert wait_for(lambda: not session.running, 120), "the rollout never finished"
+        assert wait_for(lambda: session.recording.last_rollout_path is not None, 10)
         assert np.hypot(*(session.state[:2] - np.array([x, y]))) < 0.5
         assert len(session.history) > 10 and session.sim_time > 0.1
+        steps = session.env_step
+        rows, static, chunks = read_rrd(session.recording.last_rollout_path)
+        assert rows["/world/rollout/agent"] == steps + 1 and rows["/action/rollout"] == steps
+        assert rows["/world/rollout/plans"] >= 1 and static["/world/walls"]  # the plan in force, and replans
+        events = " ".join(column_values(chunks["/events/rollout"], "TextLog:text"))
+        assert "target reached" in events and "goal: reach" in events
+        session.record.value = False
+        session._toggle_recording()
+        toggled = sorted(app.shared.recordings_dir.glob("session_*.rrd"))
+        assert len(toggled) == 1
+        rows, _, _ = read_rrd(toggled[0])
+        assert rows["/world/episode_001/agent"] == steps + 1  # its start state, then every step
         # A second tab is its own session.
         page2 = browser.new_page()
         page2.goto(app.url)
@@ -159,3 +184,13 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         page.screenshot(path=str(tmp_path / "playground.png"))
         browser.close()
     assert wait_for(lambda: len(app.sessions) == 0, 20)
+
+
+def test_the_session_recording_holds_every_tab_after_stop(app):
+    """`--record`: after the server stops (as on Ctrl-C) the file holds the tabs' episodes."""
+    app.stop()
+    rows, static, _ = read_rrd(app.shared.recorder.path)
+    agents = [k for k in rows if k.startswith("/world/tab") and k.endswith("/agent")]
+    assert agents and static["/world/walls"]
+    assert any(rows[k] > 10 for k in agents)  # the run
+    assert any(k.startswith("/events/tab") for k in rows)

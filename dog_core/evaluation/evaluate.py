@@ -21,6 +21,8 @@ from dog_core.models.executor import PDController
 from dog_core.planning.agent import Agent, AgentConfig, Rollout
 from dog_core.planning.guided import SamplerSettings
 from dog_core.planning.planner import DiffusionPlanner
+from dog_core.recording import RerunRecorder
+from dog_core.shapes import parse_shape
 
 METHODS = ("guided", "rank", "pd")
 
@@ -57,7 +59,9 @@ def evaluate_scenario(
     agent_config: AgentConfig,
     method: str = "guided",
     seed: int = 0,
+    recorder: RerunRecorder | None = None,
 ) -> ScenarioResult:
+    """E episodes of `scenario`; with a `recorder`, each is logged as `<scenario>/<method>/ep_NNN`."""
     if method not in METHODS:
         raise DogError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
     if episodes < 1:
@@ -72,7 +76,13 @@ def evaluate_scenario(
     done_fn = None
     if scenario.stop_on_success:  # episodes end on arrival, like D4RL's maze2d
         done_fn = lambda states: scenario.succeeded(states[:, :2])  # noqa: E731
-    rollout = agent.run(starts, seed=seed, done_fn=done_fn)
+    names = None
+    if recorder is not None:
+        names = [f"{scenario.name}/{method}/ep_{k:03d}" for k in range(episodes)]
+        if scenario.obstacles:
+            shapes = [parse_shape(o) for o in scenario.obstacles]
+            recorder.log_obstacles(shapes, 0, episode=None, where=f"world/{scenario.name}/{method}/obstacles")
+    rollout = agent.run(starts, seed=seed, done_fn=done_fn, recorder=recorder, episode_names=names)
     final = final_positions(rollout.states)
     lengths = path_lengths(rollout.states)
     lat = np.array(rollout.plan_seconds) * 1000

@@ -19,6 +19,8 @@ from torch import nn
 from dog_core.errors import DogError
 
 PREDICTIONS = ("x0", "epsilon", "v")
+DEFAULT_SAMPLE_STEPS = 100
+"""Reverse steps a sampler takes unless told otherwise."""
 
 
 @dataclass(frozen=True)
@@ -26,7 +28,9 @@ class DiffusionConfig:
     """Noise schedule and what the network predicts."""
 
     n_steps: int = 100
-    """Diffusion steps N of the training schedule (DDPM samples all of them)."""
+    """Diffusion steps N of the training schedule. Sampling may use fewer (DDPM respaced, or DDIM).
+    The shipped model uses 1000: the lowest noise level it learns to remove is then sigma 0.006
+    (0.025 at N = 100), and that level sets how exactly plans obey the dynamics."""
     predict: str = "v"
     """What the network predicts: 'x0' (Diffuser's maze2d choice), 'epsilon', or 'v'
     (sqrt(abar) eps - sqrt(1 - abar) x0, Salimans & Ho 2022): x0's accuracy at high noise and
@@ -61,20 +65,10 @@ class GaussianDiffusion(nn.Module):
         super().__init__()
         self.config = config
         abar = cosine_alphas_cumprod(config.n_steps)
-        abar_prev = torch.cat([torch.ones(1, dtype=abar.dtype), abar[:-1]])
-        betas = 1 - abar / abar_prev
-        post_var = betas * (1 - abar_prev) / (1 - abar)
-        buffers = {
-            "abar": abar,
-            "abar_prev": abar_prev,
-            "sqrt_abar": abar.sqrt(),
-            "sqrt_1m_abar": (1 - abar).sqrt(),
-            "post_coef_x0": betas * abar_prev.sqrt() / (1 - abar),
-            "post_coef_xt": (1 - abar_prev) * (1 - betas).sqrt() / (1 - abar),
-            "post_log_var": torch.log(torch.cat([post_var[1:2], post_var[1:]])),
-        }
+        buffers = {"abar": abar, "sqrt_abar": abar.sqrt(), "sqrt_1m_abar": (1 - abar).sqrt()}
         for name, value in buffers.items():
             self.register_buffer(name, value.float(), persistent=False)
+        self._abar64 = abar
 
     @property
     def n_steps(self) -> int:
@@ -112,13 +106,23 @@ class GaussianDiffusion(nn.Module):
             return self.sqrt_abar[t] * x_t - self.sqrt_1m_abar[t] * out
         return (x_t - self.sqrt_1m_abar[t] * out) / self.sqrt_abar[t]
 
-    def ddpm_step(self, x_t: torch.Tensor, x0: torch.Tensor, t: int, generator: torch.Generator | None) -> torch.Tensor:
-        """Ancestral step t -> t-1 from the posterior q(x_{t-1} | x_t, x0_hat)."""
-        mean = self.post_coef_x0[t] * x0 + self.post_coef_xt[t] * x_t
-        if t == 0:
-            return mean
+    def ddpm_step(
+        self, x_t: torch.Tensor, x0: torch.Tensor, t: int, t_prev: int, generator: torch.Generator | None
+    ) -> torch.Tensor:
+        """Ancestral step t -> t_prev (t_prev = -1: the clean sample) from q(x_{t_prev} | x_t, x0_hat).
+
+        With t_prev = t - 1 this is DDPM's step; with a sparser schedule it is the same posterior
+        over the skipped interval (Nichol & Dhariwal's respacing), so DDPM can run fewer steps.
+        """
+        if t_prev < 0:
+            return x0
+        abar_t, abar_s = float(self._abar64[t]), float(self._abar64[t_prev])
+        alpha = abar_t / abar_s
+        coef_x0 = math.sqrt(abar_s) * (1 - alpha) / (1 - abar_t)
+        coef_xt = math.sqrt(alpha) * (1 - abar_s) / (1 - abar_t)
+        std = math.sqrt((1 - alpha) * (1 - abar_s) / (1 - abar_t))
         noise = torch.randn(x_t.shape, generator=generator)
-        return mean + (0.5 * self.post_log_var[t]).exp() * noise
+        return coef_x0 * x0 + coef_xt * x_t + std * noise
 
     def ddim_step(self, x_t: torch.Tensor, x0: torch.Tensor, t: int, t_prev: int) -> torch.Tensor:
         """Deterministic DDIM step t -> t_prev (t_prev = -1 means the clean sample)."""
@@ -128,16 +132,16 @@ class GaussianDiffusion(nn.Module):
         return self.sqrt_abar[t_prev] * x0 + self.sqrt_1m_abar[t_prev] * eps
 
     def timesteps(self, method: str, steps: int | None) -> list[int]:
-        """The reverse-step schedule: all N steps for DDPM, `steps` evenly spaced for DDIM."""
-        if method == "ddpm":
-            if steps not in (None, self.n_steps):
-                raise DogError(f"DDPM samples all {self.n_steps} steps; use --method ddim for {steps}")
-            return list(range(self.n_steps - 1, -1, -1))
-        if method != "ddim":
+        """The reverse-step schedule: `steps` evenly spaced from N-1 down to 0.
+
+        `steps=None` takes DEFAULT_SAMPLE_STEPS (or all N if fewer): the full 1000-step chain
+        is there (`steps=N`) but costs 10x for no measurable gain in plan quality.
+        """
+        if method not in ("ddpm", "ddim"):
             raise DogError(f"unknown sampling method {method!r}; use 'ddpm' or 'ddim'")
-        steps = steps or self.n_steps
+        steps = steps or min(DEFAULT_SAMPLE_STEPS, self.n_steps)
         if not 1 <= steps <= self.n_steps:
-            raise DogError(f"DDIM steps must be in 1..{self.n_steps}, got {steps}")
+            raise DogError(f"{method.upper()} steps must be in 1..{self.n_steps}, got {steps}")
         return sorted({int(round(v)) for v in torch.linspace(self.n_steps - 1, 0, steps).tolist()}, reverse=True)
 
     @torch.no_grad()
@@ -159,9 +163,10 @@ class GaussianDiffusion(nn.Module):
             if self.config.clip_denoised:
                 x0 = x0.clamp(-1.0, 1.0)
             x0[:, 0] = cond
+            t_prev = schedule[k + 1] if k + 1 < len(schedule) else -1
             if method == "ddpm":
-                x = self.ddpm_step(x, x0, t, generator)
+                x = self.ddpm_step(x, x0, t, t_prev, generator)
             else:
-                x = self.ddim_step(x, x0, t, schedule[k + 1] if k + 1 < len(schedule) else -1)
+                x = self.ddim_step(x, x0, t, t_prev)
             x[:, 0] = cond
         return x

@@ -20,6 +20,7 @@ from dog_core.errors import DogError
 from dog_core.goals.goal import Goal
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
+from dog_core.recording import RecordingError, RerunRecorder
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,8 @@ class Rollout:
     obstacle_contact: np.ndarray  # [E] any contact with an added obstacle
     plan_seconds: list[float] = field(default_factory=list)
     plans: list[Plan] = field(default_factory=list)
+    recording_error: str | None = None
+    """Why the recording (if one was asked for) stopped early; the rollout itself is complete."""
 
 
 class Agent:
@@ -77,8 +80,14 @@ class Agent:
         seed: int = 0,
         done_fn: Callable[[np.ndarray], np.ndarray] | None = None,
         keep_plans: bool = False,
+        recorder: RerunRecorder | None = None,
+        episode_names: list[str] | None = None,
     ) -> Rollout:
-        """Run episodes from `starts` [E, 2 or 4] until `done_fn(states [E, D]) -> bool [E]` or max_steps."""
+        """Run episodes from `starts` [E, 2 or 4] until `done_fn(states [E, D]) -> bool [E]` or max_steps.
+
+        With a `recorder`, every env step and replan of episode e is logged under
+        `episode_names[e]` (default `episode_000`...), and the file is flushed at the end.
+        """
         starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
         n_ep, cfg = len(starts), self.config
         datas = []
@@ -105,6 +114,15 @@ class Agent:
         states[:, 0] = current()
         plan_start, chosen = 0, None
         own = self.env.data
+        names = episode_names or [f"episode_{e:03d}" for e in range(n_ep)]
+        if len(names) != n_ep:
+            raise DogError(f"{len(names)} episode names for {n_ep} episodes")
+        log = recorder if recorder is not None and recorder.active else None
+        in_force: list[dict[str, float]] = [{} for _ in range(n_ep)]
+        if log is not None:
+            for e in range(n_ep):
+                log.new_trail(names[e])
+                log.log_step(names[e], 0, states[e, 0], None)
         try:
             for t in range(cfg.max_steps):
                 now = current()
@@ -112,6 +130,9 @@ class Agent:
                     finished = alive & done_fn(now)
                     done_step[finished] = t
                     alive &= ~finished
+                    if log is not None:
+                        for e in np.nonzero(finished)[0]:
+                            log.log_event(names[e], t, f"goal reached after {t} env steps")
                 if not alive.any():
                     break
                 if chosen is None or self._goal_changed or t - plan_start >= cfg.replan_every:
@@ -122,6 +143,8 @@ class Agent:
                     rollout.plan_seconds.append(plan.seconds)
                     if keep_plans:
                         rollout.plans.append(plan)
+                    if log is not None:
+                        self._log_replan(log, names, alive, t, plan, in_force)
                     chosen, plan_start, self._goal_changed = plan.best(), t, False
                 due = (t - plan_start) // self.planner.stride + 1 + cfg.lookahead
                 waypoint = chosen[:, min(due, self.planner.horizon - 1)]
@@ -137,6 +160,26 @@ class Agent:
                             contact[e] = True
                 actions[alive, t] = act[alive]
                 states[alive, t + 1] = current()[alive]
+                if log is not None:
+                    for e in np.nonzero(alive)[0]:
+                        log.log_step(names[e], t + 1, states[e, t + 1], act[e], in_force[e])
         finally:
             self.env.data = own
+            if log is not None:
+                for e in range(n_ep):
+                    log.end_episode(names[e], int(np.isfinite(states[e, :, 0]).sum()) - 1)
+                try:
+                    log.flush()
+                except RecordingError as err:
+                    rollout.recording_error = str(err)
         return rollout
+
+    def _log_replan(self, log: RerunRecorder, names, alive, t: int, plan: Plan, in_force: list) -> None:
+        """Log episode e's plans, and remember the chosen plan's energies for its step logs."""
+        spec, settings = self.goal.to_spec(), self.settings.describe()
+        for e in np.nonzero(alive)[0]:
+            c = int(plan.chosen[e])
+            if self._goal_changed:
+                log.log_event(names[e], t, f"goal: {spec or '(none)'}")
+            log.log_replan(names[e], t, plan.plans[e], plan.energy[e], c, spec, settings, plan.seconds * 1000)
+            in_force[e] = {"total": float(plan.energy[e, c])} | {k: float(v[e, c]) for k, v in plan.terms.items()}

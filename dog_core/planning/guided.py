@@ -31,8 +31,9 @@ class SamplerSettings:
     samples: int = 64
     """Plans per start state."""
     method: str = "ddpm"
-    """'ddpm' (all steps) or 'ddim' (`steps` of them)."""
+    """'ddpm' (ancestral) or 'ddim' (deterministic)."""
     steps: int | None = None
+    """Reverse steps, evenly spaced over the training schedule; None: 100 (or all, if fewer)."""
     scale: float = 1.0
     """Guidance scale eta, in normalised units per unit of energy gradient."""
     grad_norm: str = "unit"
@@ -44,6 +45,15 @@ class SamplerSettings:
     """Gradient steps per reverse step."""
     through_model: bool = True
     """False: the cheap variant, gradient of g on x0_hat without back-propagating through the network."""
+
+    def describe(self) -> str:
+        """One line for logs: what shaped a distribution."""
+        steps = self.steps or "default"
+        how = "through the model" if self.through_model else "on x0_hat"
+        return (
+            f"{self.samples} samples, {self.method} {steps} steps, scale {self.scale:g} ({self.grad_norm}, {how}), "
+            f"guide fraction {self.guide_fraction:g}, iters {self.guide_iters}"
+        )
 
     def __post_init__(self) -> None:
         if self.samples < 1:
@@ -153,10 +163,11 @@ def sample_plans(
             x = x - settings.scale * grad
             x[:, 0] = cond
         x0, grad = denoise(x, t, guided)
+        t_prev = schedule[k + 1] if k + 1 < len(schedule) else -1
         if settings.method == "ddpm":
-            x = diffusion.ddpm_step(x, x0, t, gen)
+            x = diffusion.ddpm_step(x, x0, t, t_prev, gen)
         else:
-            x = diffusion.ddim_step(x, x0, t, schedule[k + 1] if k + 1 < len(schedule) else -1)
+            x = diffusion.ddim_step(x, x0, t, t_prev)
         if grad is not None:
             x = x - settings.scale * grad
         x[:, 0] = cond

@@ -58,6 +58,12 @@ class DiffusionPlanner:
         return cls(model, GaussianDiffusion(diffusion), normalizer, horizon, stride, dims, meta)
 
     @property
+    def checkpoint_id(self) -> str:
+        """Which weights these are: scene, training steps and the weights' SHA-256 prefix."""
+        m = self.meta
+        return f"{m.get('scene', '?')}/planner@{m.get('train_steps', '?')}:{str(m.get('weights_sha256', ''))[:12]}"
+
+    @property
     def state_dim(self) -> int:
         return len(self.state_dims)
 

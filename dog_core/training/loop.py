@@ -33,6 +33,9 @@ class LoopConfig:
     steps: int = 10_000
     batch_size: int = 128
     lr: float = 2e-4
+    lr_final: float | None = None
+    """If set, the learning rate follows a cosine from `lr` down to `lr_final` over `steps`:
+    the late, small steps are what make a denoiser precise at the lowest noise levels."""
     ema_decay: float = 0.995
     ema_start: int = 500
     """Steps before the EMA starts tracking (it copies the weights until then)."""
@@ -46,6 +49,14 @@ class LoopConfig:
             raise DogError(f"steps, batch_size and save_every must be >= 1: {self}")
         if not (0.0 <= self.ema_decay < 1.0) or not (self.lr > 0 and math.isfinite(self.lr)):
             raise DogError(f"need 0 <= ema_decay < 1 and lr > 0: {self}")
+        if self.lr_final is not None and not (0 < self.lr_final <= self.lr):
+            raise DogError(f"need 0 < lr_final <= lr: {self}")
+
+
+def _cosine_lr(config: LoopConfig, step: int) -> float:
+    """The learning rate for optimiser step `step` (0-based) of a cosine decay to lr_final."""
+    frac = step / max(config.steps - 1, 1)
+    return config.lr_final + 0.5 * (config.lr - config.lr_final) * (1 + math.cos(math.pi * frac))
 
 
 @dataclass
@@ -162,6 +173,9 @@ def train_loop(
                 raise DogError(f"training {name} diverged at step {step} (loss {loss.item()})")
             opt.zero_grad(set_to_none=True)
             loss.backward()
+            if config.lr_final is not None:
+                for group in opt.param_groups:
+                    group["lr"] = _cosine_lr(config, step)
             opt.step()
             step += 1
             with torch.no_grad():
