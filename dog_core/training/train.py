@@ -29,12 +29,12 @@ class PlannerTrainConfig:
     """The planner: network, schedule, plan shape and optimisation."""
 
     unet: UnetConfig = field(default_factory=lambda: UnetConfig(dim=16, dim_mults=(1, 2, 4)))
-    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    diffusion: DiffusionConfig = field(default_factory=lambda: DiffusionConfig(n_steps=1000))
     horizon: int = 64
     """H: states per plan, plan step 0 being the current state."""
     stride: int = 2
     """k: env steps per plan step, so a plan looks (H - 1) * k env steps ahead."""
-    loop: LoopConfig = field(default_factory=lambda: LoopConfig(steps=12_000, batch_size=128, lr=2e-4))
+    loop: LoopConfig = field(default_factory=lambda: LoopConfig(steps=12_000, batch_size=128, lr=3e-4, lr_final=3e-5))
 
     def __post_init__(self) -> None:
         if self.horizon % self.unet.horizon_multiple or self.horizon < 2:
