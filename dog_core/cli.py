@@ -280,6 +280,38 @@ def _evaluate_one(planner, executor, layout, sc, method, start, settings, agent_
     return res
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from dog_core.bench import format_tables, run_bench, write_json
+    from dog_core.models.executor import load_executor
+    from dog_core.planning.planner import DiffusionPlanner
+    from dog_core.scenes import get_scene
+
+    scene = get_scene(args.scene)
+    directory, hint = _checkpoint(args, scene)
+    planner = DiffusionPlanner.load(directory, hint=hint)
+    executor = load_executor(directory, hint=hint)
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    sizes = (
+        dict(
+            episodes=2, reference_episodes=2, samples=4, replans=2, reference_replans=2, scaling_repeats=1, max_steps=24
+        )
+        if args.tiny
+        else dict(episodes=args.episodes, reference_episodes=args.reference_episodes, replans=args.replans)
+    )
+    report = run_bench(planner, executor, **sizes, progress=lambda line: print(line, flush=True))
+    print()
+    print(format_tables(report))
+    if args.json:
+        try:
+            write_json(report, args.json)
+        except OSError as e:
+            raise DogError(f"cannot write {args.json}: {e}") from None
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from dog_core.scenes import DEFAULT_SCENE
 
@@ -355,6 +387,17 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--plot", default=None)
     ev.add_argument("--record", default=None, metavar="OUT.rrd", help="log every episode to a rerun recording")
     ev.set_defaults(func=_cmd_evaluate)
+
+    be = sub.add_parser("bench", help="replan latency and success: the paper-faithful sampler vs the fast ones")
+    be.add_argument("--scene", default=DEFAULT_SCENE)
+    be.add_argument("--checkpoint", default=None)
+    be.add_argument("--episodes", type=int, default=100, help="closed-loop episodes per fast configuration")
+    be.add_argument("--reference-episodes", type=int, default=30, help="episodes for the (slow) reference")
+    be.add_argument("--replans", type=int, default=30, help="replans timed per configuration")
+    be.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's)")
+    be.add_argument("--json", default=None)
+    be.add_argument("--tiny", action="store_true", help="a seconds-long smoke run (the test suite's)")
+    be.set_defaults(func=_cmd_bench)
     return parser
 
 

@@ -15,6 +15,9 @@ from dog_core.goals.goal import parse_term
 from dog_core.goals.terms import Avoid, Follow, GoalTerm, Reach
 from dog_core.shapes import Shape
 
+DIMS_ANY = ("x", "y")
+"""Enough dims to parse an avoid term (it reads only x and y)."""
+
 
 @dataclass(frozen=True)
 class TermRow:
@@ -92,6 +95,26 @@ def with_target(rows: list[TermRow], x: float, y: float) -> list[TermRow]:
 
 def with_obstacle(rows: list[TermRow], shape: Shape, weight: float = 20.0) -> list[TermRow]:
     return rows + [TermRow(f"avoid:{shape.to_spec()}", weight=weight)]
+
+
+def with_obstacle_moved(rows: list[TermRow], k: int, x: float, y: float) -> list[TermRow]:
+    """Move the k-th (enabled) obstacle so that its centre is at (x, y), keeping its size and weight."""
+    from dog_core.shapes import Box, Circle
+
+    seen = -1
+    for i, row in enumerate(rows):
+        if row.kind == "avoid" and row.enabled:
+            seen += 1
+            if seen == k:
+                term = parse_term(row.spec, DIMS_ANY)
+                shape = term.shape
+                if isinstance(shape, Circle):
+                    moved = Circle(round(x, 3), round(y, 3), shape.r)
+                else:
+                    hw, hh = (shape.x1 - shape.x0) / 2, (shape.y1 - shape.y0) / 2
+                    moved = Box(round(x - hw, 3), round(y - hh, 3), round(x + hw, 3), round(y + hh, 3))
+                return rows[:i] + [replace(row, spec=replace(term, shape=moved).to_spec())] + rows[i + 1 :]
+    raise IndexError(f"no obstacle {k}")
 
 
 def with_waypoint(rows: list[TermRow], x: float, y: float) -> list[TermRow]:

@@ -23,14 +23,19 @@ from dog_core.envs.point_maze import PARTICLE_RADIUS, PointMazeEnv
 from dog_core.errors import DogError
 from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
 from dog_core.models.executor import PDController
+from dog_core.planning.agent import shift_plans
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.recording import RerunRecorder, energy_colors
 from dog_core.shapes import Box, Circle
 from playground import goal_rows as gr
 from playground.session_recording import SessionRecording
-from playground.world_meshes import ray_floor_hit
+from playground.world_meshes import ray_floor_hit, screen_ray
 
 PLAN_Z = 0.02
+DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.1, through_model=True)
+"""The Sampler panel's initial values: the fastest configuration of `python -m dog_core bench`
+that keeps the reference's success (README, "Interactive-rate replanning")."""
+DEFAULT_WARM = True
 PRESETS = {name: s.goal for name, s in SCENARIOS.items()}
 DT = 0.01
 REACHED = 0.5
@@ -79,6 +84,8 @@ class Session:
         self._series: dict[str, list[float]] = {"t": []}
         self._nodes: dict[str, object] = {}
         self._n_obstacles_drawn = 0
+        self._handles: dict[str, object] = {}
+        self._dragged_at: dict[str, float] = {}
         self._syncing = False
         self.worker = LatestWins(f"plan-{client.client_id}", on_error=self.show_error)
         self.recording = SessionRecording(
@@ -90,6 +97,7 @@ class Session:
             on_error=self._recording_error,
         )
         self._in_force: dict[str, float] = {}
+        self._last_plan_key: tuple[str, int, int] | None = None
         self._logged_spec: str | None = None
         self._logged_obstacles: list = []
         self._stop_reason = "paused"
@@ -108,27 +116,32 @@ class Session:
             self.mode = gui.add_dropdown("Click sets", ["target", "circle", "box", "waypoint"], initial_value="target")
             self.radius = gui.add_slider("Circle radius", 0.1, 1.5, 0.05, 0.5)
             self.solid = gui.add_checkbox("Solid obstacles", True)
+            self.drag = gui.add_checkbox("Drag handles", True, hint="drag the target and obstacles in the 3D view")
             clear = gui.add_button("Clear obstacles")
             clear_path = gui.add_button("Clear waypoints")
         with gui.add_folder("Sampler"):
-            self.samples = gui.add_slider("Samples", 4, 256, 4, 32)
-            self.steps = gui.add_slider("Diffusion steps", 2, 100, 1, 10)
-            self.scale = gui.add_slider("Guidance scale", 0.0, 1.0, 0.01, 0.1)
+            d = DEFAULT_SAMPLER
+            self.samples = gui.add_slider("Samples", 4, 256, 4, d.samples)
+            self.steps = gui.add_slider("Diffusion steps", 1, 100, 1, d.steps)
+            self.scale = gui.add_slider("Guidance scale", 0.0, 1.0, 0.01, d.scale)
+            self.gradient = gui.add_dropdown(
+                "Gradient",
+                ["on x0_hat", "through model"],
+                initial_value="through model" if d.through_model else "on x0_hat",
+            )
+            self.warm = gui.add_checkbox(
+                "Warm-start replans", DEFAULT_WARM, hint="while running: refine the last plans"
+            )
             self.grad_norm = gui.add_dropdown("Gradient norm", ["unit", "raw", "clip"], initial_value="unit")
             self.replan = gui.add_slider("Replan every (steps)", 1, 100, 1, 25)
             self.method = gui.add_dropdown("Method", ["guided", "sample-and-rank"], initial_value="guided")
             self.actor = gui.add_dropdown("Actor", ["executor", "PD controller"], initial_value="executor")
-        with gui.add_folder("Run"):
+        with gui.add_folder("Run") as self.run_folder:
             run, pause, step, reset = (gui.add_button(n) for n in ("Run", "Pause", "Step", "Reset"))
             self.record = gui.add_checkbox("Record session", False, hint="record to a new .rrd; download it on stop")
             self.status = gui.add_markdown("ready")
             self.legend = gui.add_markdown("")
-            self.energy_plot = gui.add_uplot(
-                data=(np.zeros(1), np.zeros(1)),
-                series=(viser.uplot.Series(label="t (s)"), viser.uplot.Series(label="total energy", stroke="purple")),
-                title="energy",
-                aspect=2.0,
-            )
+            self.energy_plot = self._make_energy_plot(["total"])
             self.speed_plot = gui.add_uplot(
                 data=(np.zeros(1), np.zeros(1)),
                 series=(viser.uplot.Series(label="t (s)"), viser.uplot.Series(label="speed (m/s)", stroke="teal")),
@@ -140,7 +153,8 @@ class Session:
 
         self.preset.on_update(lambda _: self._apply_preset())
         self.spec_text.on_update(lambda _: self._apply_spec_text())
-        for h in (self.samples, self.steps, self.scale, self.grad_norm, self.method, self.solid):
+        self.drag.on_update(lambda _: self._draw_handles())
+        for h in (self.samples, self.steps, self.scale, self.grad_norm, self.gradient, self.method, self.solid):
             h.on_update(lambda _: self.refresh())
         clear.on_click(lambda _: self._edit_rows(lambda rows: gr.without_kind(rows, "avoid")))
         clear_path.on_click(lambda _: self._edit_rows(lambda rows: gr.without_kind(rows, "follow")))
@@ -150,6 +164,7 @@ class Session:
         reset.on_click(lambda _: self.reset())
         self.record.on_update(lambda _: self._toggle_recording())
         self.client.scene.on_click()(self.on_scene_click)
+        self.client.scene.on_rect_select(modifier="shift")(self.on_rect_select)
 
     def _rebuild_term_rows(self) -> None:
         for h in self._term_handles:
@@ -176,11 +191,23 @@ class Session:
         self._sync_spec_text()
         self.refresh()
 
-    def _edit_rows(self, edit) -> None:
+    def _edit_rows(self, edit, rebuild: bool = True) -> None:
+        """Apply `edit` to the rows. Where only numbers changed (a click moving the target, a drag)
+        the row widgets stay and just relabel; `rebuild=False` skips even that (mid-drag)."""
         with self.lock:
+
+            def shape(rows):
+                return [(r.kind, r.weight, r.enabled) for r in rows]
+
+            before = shape(self.rows)
             self.rows = edit(self.rows)
+            same_rows = shape(self.rows) == before and len(self._term_handles) == 2 * len(self.rows)
         self.preset.value = "(custom)"
-        self._rebuild_term_rows()
+        if rebuild and not same_rows:
+            self._rebuild_term_rows()
+        elif rebuild:
+            for row, enabled in zip(self.rows, self._term_handles[::2]):
+                enabled.label = row.spec[:40]
         self._sync_spec_text()
         self.refresh()
 
@@ -237,6 +264,33 @@ class Session:
         else:
             self._edit_rows(lambda rows: gr.with_waypoint(rows, x, y))
 
+    def on_rect_select(self, event) -> None:
+        """Shift + drag a rectangle on the floor: a box obstacle covering what the rectangle shows."""
+        cam = self.client.camera
+        (u0, v0), (u1, v1) = event.screen_min, event.screen_max
+        hits = []
+        for u, v in ((u0, v0), (u1, v0), (u0, v1), (u1, v1)):
+            origin, direction = screen_ray(cam.position, cam.wxyz, cam.fov, cam.aspect, u, v)
+            hits.append(ray_floor_hit(origin, direction, z=0.0))
+        if any(h is None for h in hits):
+            self.client.add_notification(
+                "Not added", "The rectangle must lie on the floor.", auto_close_seconds=3.0, color="yellow"
+            )
+            return
+        xs, ys = [h[0] for h in hits], [h[1] for h in hits]
+        bx0, by0, bx1, by1 = self.shared.layout.bounds
+        try:
+            box = Box(
+                round(max(min(xs), bx0), 3),
+                round(max(min(ys), by0), 3),
+                round(min(max(xs), bx1), 3),
+                round(min(max(ys), by1), 3),
+            )
+        except DogError as e:
+            self.show_error(e)
+            return
+        self._add_obstacle(box)
+
     def _add_obstacle(self, shape) -> None:
         if self.solid.value and shape.distance(float(self.state[0]), float(self.state[1])) < PARTICLE_RADIUS:
             self.client.add_notification(
@@ -254,6 +308,8 @@ class Session:
             steps=int(self.steps.value),
             scale=scale,
             grad_norm=self.grad_norm.value,
+            through_model=self.gradient.value == "through model",
+            warm_fraction=DEFAULT_SAMPLER.warm_fraction,
         )
 
     def refresh(self) -> None:
@@ -272,7 +328,7 @@ class Session:
         with self.lock:
             goal = gr.build_goal(self.rows, self.dims)
             state, step = self.state.copy(), self.env_step
-        plan = self._plan(goal, state)
+        plan = self._plan(goal, state, step, self._warm_init(goal, step))
         c = int(plan.chosen[0])
         with self.lock:
             self._followed = (plan.best()[0], step)
@@ -280,11 +336,25 @@ class Session:
         self.recording.replan(step, plan, goal.to_spec(), self.settings().describe())
         self._draw_plan(plan)
 
-    def _plan(self, goal, state) -> Plan:
+    def _warm_init(self, goal, step: int) -> np.ndarray | None:
+        """While running with warm starts on: the last plans shifted by the steps since, if they
+        were made for this goal and sample count (a new goal or setting starts cold)."""
+        last, since = self.last_plan, self._last_plan_key
+        if not (self.running and self.warm.value and last is not None and since is not None):
+            return None
+        spec, samples, planned_at = since
+        if spec != goal.to_spec() or samples != int(self.samples.value):
+            return None
+        return shift_plans(last.plans, (step - planned_at) / self.shared.planner.stride, self.shared.planner.stride)
+
+    def _plan(self, goal, state, step: int, init: np.ndarray | None = None) -> Plan:
         history = torch.from_numpy(np.array(self.history, dtype=np.float32)) if goal.needs_history else None
         with self.shared.plan_lock:  # the model is shared; torch threads are better used by one call
-            plan = sample_plans(self.shared.planner, goal, state[None], self.settings(), seed=None, history=history)
+            plan = sample_plans(
+                self.shared.planner, goal, state[None], self.settings(), seed=None, history=history, init=init
+            )
         self.last_plan, self.last_latency_ms = plan, plan.seconds * 1000
+        self._last_plan_key = (goal.to_spec(), int(self.samples.value), step)
         return plan
 
     # -- drawing -------------------------------------------------------------------------------
@@ -330,12 +400,65 @@ class Session:
         for k in range(n, self._n_obstacles_drawn):
             self._remove(f"/session/obstacles/{k}")
         self._n_obstacles_drawn = n
+        self._draw_handles()
         path = gr.path_of(self.rows, self.dims)
         if len(path) >= 2:
             pts = np.array([[(*a, PLAN_Z), (*b, PLAN_Z)] for a, b in zip(path[:-1], path[1:])], dtype=np.float32)
             self._nodes["/session/path"] = sc.add_line_segments("/session/path", pts, (250, 200, 40), thickness=0.03)
         else:
             self._remove("/session/path")
+
+    def _draw_handles(self) -> None:
+        """A drag gizmo (xy only) on the target and on each obstacle; dragging edits the goal rows."""
+        with self.lock:
+            wanted: dict[str, tuple[float, float]] = {}
+            target = gr.target_of(self.rows, self.dims)
+            if target is not None:
+                wanted["target"] = target
+            for k, shape in enumerate(gr.obstacles_of(self.rows, self.dims)):
+                x0, y0, x1, y1 = shape.bounds
+                wanted[f"obstacle{k}"] = ((x0 + x1) / 2, (y0 + y1) / 2)
+        if not self.drag.value:
+            wanted = {}
+        bx0, by0, bx1, by1 = self.shared.layout.bounds
+        for key in list(self._handles):
+            if key not in wanted:
+                self._handles.pop(key).remove()
+        for key, (x, y) in wanted.items():
+            handle = self._handles.get(key)
+            if handle is None:
+                handle = self.client.scene.add_transform_controls(
+                    f"/session/handles/{key}",
+                    scale=0.5,
+                    active_axes=(True, True, False),
+                    disable_rotations=True,
+                    translation_limits=((bx0, bx1), (by0, by1), (0.0, 0.0)),
+                    position=(x, y, 0.05),
+                )
+                handle.on_update(lambda ev, key=key: self._on_drag(key, ev.target))
+                self._handles[key] = handle
+            elif time.perf_counter() - self._dragged_at.get(key, -1e9) > 0.5:  # not while the user drags it
+                if np.hypot(handle.position[0] - x, handle.position[1] - y) > 1e-3:
+                    handle.position = (x, y, 0.05)
+
+    def _on_drag(self, key: str, handle) -> None:
+        """Move the target or obstacle `key` to where its gizmo is; refuse spots it cannot go."""
+        self._dragged_at[key] = time.perf_counter()
+        x, y = float(handle.position[0]), float(handle.position[1])
+        if key == "target":
+            if not self.shared.layout.is_free_point(x, y):
+                self.status.content = "the target cannot go there (not on the free floor)"
+                return
+            self._edit_rows(lambda rows: gr.with_target(rows, x, y), rebuild=False)
+            return
+        k = int(key.removeprefix("obstacle"))
+        with self.lock:
+            moved = gr.with_obstacle_moved(self.rows, k, x, y)
+            shape = gr.obstacles_of(moved, self.dims)[k]
+        if self.solid.value and shape.distance(float(self.state[0]), float(self.state[1])) < PARTICLE_RADIUS:
+            self.status.content = f"{shape.to_spec()} would cover the agent"
+            return
+        self._edit_rows(lambda _: moved, rebuild=False)
 
     def _remove(self, name: str) -> None:
         handle = self._nodes.pop(name, None)
@@ -485,7 +608,6 @@ class Session:
     def _advance(self) -> bool:
         """One env step with closed-loop replanning; returns whether the target is reached."""
         with self.lock:
-            goal = gr.build_goal(self.rows, self.dims)
             obstacles = gr.obstacles_of(self.rows, self.dims) if self.solid.value else []
             state = self.state.copy()
         if list(self.env.obstacles) != obstacles:
@@ -512,12 +634,26 @@ class Session:
             self.sim_time += DT
             energies = dict(self._in_force)
         self.recording.step(self.env_step, self.state, act, energies)
-        self._draw_rollout(goal)
+        self._draw_rollout()
         target = gr.target_of(self.rows, self.dims)
         return target is not None and float(np.hypot(*(self.state[:2] - np.array(target)))) < REACHED
 
-    def _draw_rollout(self, goal) -> None:
-        plan_now = self._followed[0]
+    def _make_energy_plot(self, terms: list[str]):
+        """The chosen plan's energy over time: the weighted total and each term (unweighted)."""
+        colors = ["purple", "red", "orange", "green", "blue", "brown", "magenta", "olive"]
+        series = [viser.uplot.Series(label="t (s)")] + [
+            viser.uplot.Series(label=name, stroke=colors[k % len(colors)], width=2 if k == 0 else 1)
+            for k, name in enumerate(terms)
+        ]
+        self._plotted_terms = list(terms)
+        return self.client.gui.add_uplot(
+            data=(np.zeros(1), *(np.zeros(1) for _ in terms)),
+            series=tuple(series),
+            title="energy of the plan in force (total weighted; terms unweighted)",
+            aspect=2.0,
+        )
+
+    def _draw_rollout(self) -> None:
         self.agent.position = (*self.state[:2], 0.0)
         hist = np.array(self.history)
         if len(hist) >= 2 and len(hist) % 3 == 0:
@@ -527,14 +663,22 @@ class Session:
             self._nodes["/session/trail"] = self.client.scene.add_line_segments(
                 "/session/trail", pts, (90, 170, 255), thickness=0.03
             )
-            with torch.no_grad():
-                e = float(goal.energy(torch.from_numpy(plan_now[None])).item()) if goal.terms else 0.0
+            with self.lock:
+                energies = dict(self._in_force) or {"total": 0.0}
             s = self._series
-            s.setdefault("energy", []).append(e)
-            s.setdefault("speed", []).append(float(np.hypot(*self.state[2:])))
             s["t"].append(self.sim_time)
+            s.setdefault("speed", []).append(float(np.hypot(*self.state[2:])))
+            terms = ["total", *sorted(k for k in energies if k != "total")]
+            for name in terms:  # a term missing for a while (or joining later) leaves NaN gaps
+                col = s.setdefault(f"e:{name}", [])
+                col.extend([float("nan")] * (len(s["t"]) - 1 - len(col)))
+                col.append(energies.get(name, float("nan")))
             t = np.array(s["t"])
-            self.energy_plot.data = (t, np.array(s["energy"]))
+            if terms != self._plotted_terms:
+                self.energy_plot.remove()
+                with self.run_folder:
+                    self.energy_plot = self._make_energy_plot(terms)
+            self.energy_plot.data = (t, *(np.array(s[f"e:{n}"]) for n in terms))
             self.speed_plot.data = (t, np.array(s["speed"]))
 
     def close(self) -> None:

@@ -71,3 +71,14 @@ def ray_floor_hit(origin, direction, z: float = 0.0) -> tuple[float, float] | No
         return None
     p = o + t * d
     return float(p[0]), float(p[1])
+
+
+def screen_ray(position, wxyz, fov: float, aspect: float, u: float, v: float) -> tuple[np.ndarray, np.ndarray]:
+    """The world ray through screen point (u, v) in [0, 1]^2 (OpenCV image coordinates: u right,
+    v down) of a viser camera: pose (position, wxyz; +z forward, +y down), vertical fov, aspect w/h."""
+    import viser.transforms as vtf
+
+    half = np.tan(fov / 2.0)
+    d_cam = np.array([(2 * u - 1) * half * aspect, (2 * v - 1) * half, 1.0])
+    d = vtf.SO3(np.asarray(wxyz, dtype=np.float64)).as_matrix() @ d_cam
+    return np.asarray(position, dtype=np.float64), d / np.linalg.norm(d)

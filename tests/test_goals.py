@@ -58,6 +58,15 @@ def test_direction_right_bottom():
     torch.testing.assert_close(tr.grad[0, -1, :2], torch.tensor([-1.0, 1.0]) / math.sqrt(2))
 
 
+def test_direction_averaged_over_the_plan_pulls_on_every_state():
+    g = parse_goal("direction:dx=1,dy=-1,at=mean", DIMS)
+    assert g.to_spec() == "direction:dx=1,dy=-1,at=mean"
+    tr = traj((3, 3), (4, 2), (5, 1))  # progress 0, sqrt2, 2 sqrt2 along (1, -1)/sqrt2
+    assert g.energy(tr).item() == pytest.approx(-math.sqrt(2), abs=1e-5)
+    g.energy(tr).sum().backward()
+    assert (tr.grad[0, 1:, 0] < 0).all() and (tr.grad[0, 1:, 1] > 0).all()  # every later state is pulled
+
+
 def test_avoid_circle_smooth_and_paper_forms():
     inside = traj((3.2, 3.0))  # 0.2 from the centre of r=0.6: signed distance -0.4
     smooth = parse_goal("avoid:circle,cx=3,cy=3,r=0.6", DIMS)

@@ -9,15 +9,16 @@ from __future__ import annotations
 import shutil
 import socket
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from conftest import column_values, read_rrd
-from viser import SceneClickEvent
+from viser import SceneClickEvent, SceneRectSelectEvent
 
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
-from playground.world_meshes import ray_floor_hit
+from playground.world_meshes import ray_floor_hit, screen_ray
 
 CHROMIUM = shutil.which("chromium")
 FLAGS = [
@@ -60,6 +61,11 @@ def test_goal_rows_are_the_single_source_of_truth():
     assert "w=20" in spec
     assert ray_floor_hit((3, 3, 10), (0, 0, -1)) == (3.0, 3.0)
     assert ray_floor_hit((3, 3, 10), (0, 0, 1)) is None  # pointing at the sky
+    # A camera 10 m above (3, 3) looking straight down (OpenCV frame: +z forward, +y down).
+    down = (0.0, 1.0, 0.0, 0.0)
+    assert ray_floor_hit(*screen_ray((3, 3, 10), down, np.pi / 2, 2.0, 0.5, 0.5)) == pytest.approx((3.0, 3.0))
+    x, y = ray_floor_hit(*screen_ray((3, 3, 10), down, np.pi / 2, 2.0, 1.0, 0.5))
+    assert (x, y) == pytest.approx((3.0 + 10 * 1.0 * 2.0, 3.0))  # tan(45 deg) * aspect * height
 
 
 @pytest.fixture(scope="module")
@@ -140,6 +146,27 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         session.mode.value = "circle"
         click(float(session.state[0]), float(session.state[1]))  # would cover the agent: refused
         assert len(gr.obstacles_of(session.rows, session.dims)) == 2
+        # Drag handles: the target and each obstacle have one; dragging moves them (not onto the agent).
+        assert {"target", "obstacle0", "obstacle1"} <= set(session._handles)
+        session._on_drag("target", SimpleNamespace(position=(2.5, 4.5, 0.05)))
+        assert gr.target_of(session.rows, session.dims) == (2.5, 4.5)
+        session._on_drag("obstacle0", SimpleNamespace(position=(4.5, 1.5, 0.05)))
+        moved = gr.obstacles_of(session.rows, session.dims)[0]
+        assert (moved.cx, moved.cy) == (4.5, 1.5)
+        session._on_drag("obstacle0", SimpleNamespace(position=tuple(session.state[:2]) + (0.05,)))
+        assert gr.obstacles_of(session.rows, session.dims)[0] == moved  # would cover the agent: refused
+        # Shift + drag a rectangle: a box obstacle where the rectangle meets the floor.
+        session.on_rect_select(
+            SceneRectSelectEvent(
+                client=session.client,
+                client_id=session.client.client_id,
+                screen_min=(0.48, 0.3),
+                screen_max=(0.52, 0.34),
+                modifier="shift",
+            )
+        )
+        assert len(gr.obstacles_of(session.rows, session.dims)) == 3
+        session._edit_rows(lambda rows: rows[:-1])
         session._set_row(0, weight=3.0)
         assert "w=3" in session.spec_text.value
         assert session.worker.wait_idle(120) and session.last_plan is not None
@@ -163,6 +190,7 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         assert np.hypot(*(session.state[:2] - np.array([x, y]))) < 0.5
         assert len(session.history) > 10 and session.sim_time > 0.1
         steps = session.env_step
+        assert session._plotted_terms[0] == "total" and "reach" in session._plotted_terms  # per-term energies
         rows, static, chunks = read_rrd(session.recording.last_rollout_path)
         assert rows["/world/rollout/agent"] == steps + 1 and rows["/action/rollout"] == steps
         assert rows["/world/rollout/plans"] >= 1 and static["/world/walls"]  # the plan in force, and replans

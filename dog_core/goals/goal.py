@@ -161,10 +161,11 @@ def parse_term(text: str, dims: tuple[str, ...]) -> GoalTerm:
             sign = _number(kind, "sign", fields.get("sign", "1"))
         return PathLength(sign=sign, dims=dims, weight=weight)
     if kind == "direction":
-        _check_keys(kind, fields, {"dx", "dy"})
+        _check_keys(kind, fields, {"dx", "dy", "at"})
         return Direction(
             dx=_number(kind, "dx", fields.get("dx", "0")),
             dy=_number(kind, "dy", fields.get("dy", "0")),
+            at=fields.get("at", "end"),
             dims=dims,
             weight=weight,
         )

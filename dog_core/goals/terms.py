@@ -123,11 +123,14 @@ class PathLength(GoalTerm):
 
 @dataclass
 class Direction(GoalTerm):
-    """Minus the displacement from plan start to end along a direction (e.g. right-bottom)."""
+    """Minus the displacement from the plan's start along a direction (e.g. right-bottom): of its
+    end (`at=end`), or averaged over every plan step (`at=mean`, which spreads the gradient over
+    the whole plan instead of pulling on its last state alone)."""
 
     kind: ClassVar[str] = "direction"
     dx: float = 1.0
     dy: float = 0.0
+    at: str = "end"
     x: str = "x"
     y: str = "y"
 
@@ -136,15 +139,18 @@ class Direction(GoalTerm):
         n = math.hypot(self.dx, self.dy)
         if not n > 0 or not math.isfinite(n):
             raise DogError(f"direction needs a non-zero finite (dx, dy), got ({self.dx}, {self.dy})")
+        if self.at not in ("end", "mean"):
+            raise DogError(f"direction: at must be 'end' or 'mean', got {self.at!r}")
         self._u = torch.tensor([self.dx / n, self.dy / n], dtype=torch.float32)
         self._idx = [_index(self.dims, self.x), _index(self.dims, self.y)]
 
     def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
         xy = traj[..., self._idx]
-        return -((xy[:, -1] - xy[:, 0]) * self._u.to(traj.dtype)).sum(-1)
+        progress = ((xy - xy[:, :1]) * self._u.to(traj.dtype)).sum(-1)  # [B, H]
+        return -(progress[:, -1] if self.at == "end" else progress.mean(1))
 
     def params_spec(self) -> str:
-        return f"dx={self.dx:g},dy={self.dy:g}"
+        return f"dx={self.dx:g},dy={self.dy:g}" + (",at=mean" if self.at == "mean" else "")
 
 
 @dataclass

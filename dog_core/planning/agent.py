@@ -33,6 +33,9 @@ class AgentConfig:
     """Plan steps past the one due that the waypoint is taken from. 0: the next plan state,
     1..k env steps ahead, which is the range of Δ the executor was trained on (T_a = k)."""
     max_steps: int = 300
+    warm_start: bool = False
+    """Replan from the last plans shifted by the steps that passed and partly re-noised
+    (`SamplerSettings.warm_fraction`), instead of from pure noise. A new goal always starts cold."""
 
     def __post_init__(self) -> None:
         if self.replan_every < 1 or self.lookahead < 0 or self.max_steps < 1:
@@ -51,6 +54,23 @@ class Rollout:
     plans: list[Plan] = field(default_factory=list)
     recording_error: str | None = None
     """Why the recording (if one was asked for) stopped early; the rollout itself is complete."""
+
+
+def shift_plans(plans: np.ndarray, plan_steps: float, stride: int, dt: float = 0.01) -> np.ndarray:
+    """Plans [..., H, D] advanced by `plan_steps` (rounded): the states that passed are dropped and
+    the end is extended at the last planned velocity (positions; velocities held)."""
+    k = int(round(plan_steps))
+    if k <= 0:
+        return plans.copy()
+    h = plans.shape[-2]
+    k = min(k, h - 1)
+    kept = plans[..., k:, :]
+    last = plans[..., -1:, :]
+    i = np.arange(1, k + 1, dtype=plans.dtype)[:, None]
+    tail = np.repeat(last, k, axis=-2)
+    if plans.shape[-1] >= 4:  # (x, y, vx, vy): carry on at the last velocity
+        tail[..., :2] = last[..., :2] + i * last[..., 2:4] * stride * dt
+    return np.concatenate([kept, tail], axis=-2)
 
 
 class Agent:
@@ -112,7 +132,7 @@ class Agent:
             return np.array([[d.qpos[0], d.qpos[1], d.qvel[0], d.qvel[1]] for d in datas], dtype=np.float32)
 
         states[:, 0] = current()
-        plan_start, chosen = 0, None
+        plan_start, chosen, last_plan = 0, None, None
         own = self.env.data
         names = episode_names or [f"episode_{e:03d}" for e in range(n_ep)]
         if len(names) != n_ep:
@@ -139,7 +159,13 @@ class Agent:
                     history = None
                     if self.goal.needs_history:
                         history = torch.from_numpy(np.nan_to_num(states[:, : t + 1]))
-                    plan = sample_plans(self.planner, self.goal, now, self.settings, seed=seed + t, history=history)
+                    init = None
+                    if cfg.warm_start and last_plan is not None and not self._goal_changed:
+                        init = shift_plans(last_plan.plans, (t - plan_start) / self.planner.stride, self.planner.stride)
+                    plan = sample_plans(
+                        self.planner, self.goal, now, self.settings, seed=seed + t, history=history, init=init
+                    )
+                    last_plan = plan
                     rollout.plan_seconds.append(plan.seconds)
                     if keep_plans:
                         rollout.plans.append(plan)

@@ -45,6 +45,9 @@ class SamplerSettings:
     """Gradient steps per reverse step."""
     through_model: bool = True
     """False: the cheap variant, gradient of g on x0_hat without back-propagating through the network."""
+    warm_fraction: float = 0.3
+    """With a warm start (`init` plans): re-noise them to this fraction of the schedule and run
+    only the reverse steps from there."""
 
     def describe(self) -> str:
         """One line for logs: what shaped a distribution."""
@@ -62,6 +65,8 @@ class SamplerSettings:
             raise DogError(f"method must be 'ddpm' or 'ddim', got {self.method!r}")
         if self.grad_norm not in GRAD_NORMS:
             raise DogError(f"grad_norm must be one of {GRAD_NORMS}, got {self.grad_norm!r}")
+        if not (0.0 < self.warm_fraction <= 1.0):
+            raise DogError(f"warm_fraction must be in (0, 1], got {self.warm_fraction}")
         if not (0.0 <= self.guide_fraction <= 1.0):
             raise DogError(f"guide_fraction must be in [0, 1], got {self.guide_fraction}")
         if self.guide_iters < 1 or not (self.scale >= 0) or not (self.clip > 0):
@@ -102,11 +107,14 @@ def sample_plans(
     settings: SamplerSettings,
     seed: int | None = 0,
     history: torch.Tensor | None = None,
+    init: np.ndarray | None = None,
 ) -> Plan:
     """Guided plans from each start state in `starts` [E, D] (or [D]), `settings.samples` each.
 
     `history` is the executed path so far, [T, D] shared or [E, T, D] per start, for goals
-    that need it (path length).
+    that need it (path length). `init` [E, N, H, D] (physical; e.g. the last plans shifted by the
+    time that passed) warm-starts sampling: they are noised to `settings.warm_fraction` of the
+    schedule and only the reverse steps below that run.
     """
     t0 = time.perf_counter()
     s = np.atleast_2d(np.asarray(starts, dtype=np.float32))
@@ -119,6 +127,9 @@ def sample_plans(
     gen = torch.Generator().manual_seed(seed) if seed is not None else None
     cond = norm.normalize(torch.from_numpy(s)).repeat_interleave(n, dim=0)
     schedule = diffusion.timesteps(settings.method, settings.steps)
+    if init is not None:
+        t_warm = settings.warm_fraction * (diffusion.n_steps - 1)
+        schedule = [t for t in schedule if t <= t_warm] or [0]
     n_guided = int(round(settings.guide_fraction * len(schedule)))
     guided_from = len(schedule) - n_guided
     guide = settings.scale > 0 and goal.terms and n_guided > 0
@@ -153,6 +164,16 @@ def sample_plans(
         return x0.detach(), grad
 
     x = torch.randn((len(cond), planner.horizon, planner.state_dim), generator=gen)
+    if init is not None:
+        init = np.asarray(init, dtype=np.float32)
+        if init.shape != (n_starts, n, planner.horizon, planner.state_dim) or not np.isfinite(init).all():
+            raise DogError(
+                f"warm-start plans must be finite, shaped {(n_starts, n, planner.horizon, planner.state_dim)}; "
+                f"got {init.shape}"
+            )
+        x0_init = norm.normalize(torch.from_numpy(init.reshape(-1, planner.horizon, planner.state_dim)))
+        t = schedule[0]
+        x = diffusion.sqrt_abar[t] * x0_init.clamp(-1.0, 1.0) + diffusion.sqrt_1m_abar[t] * x
     x[:, 0] = cond
     for k, t in enumerate(schedule):
         guided = bool(guide) and k >= guided_from

@@ -1,0 +1,75 @@
+"""Interactive-rate replanning: warm starts really start from the shifted last plans and run only
+the remaining steps, and `python -m dog_core bench` runs end to end on a tiny setting."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from dog_core.cli import main
+from dog_core.errors import DogError
+from dog_core.goals import parse_goal
+from dog_core.planning.agent import shift_plans
+from dog_core.planning.guided import SamplerSettings, sample_plans
+from dog_core.planning.planner import DiffusionPlanner
+from dog_core.scenes import get_scene
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return DiffusionPlanner.load(get_scene("maze2d-open").checkpoint_dir)
+
+
+def count_calls(planner):
+    calls = []
+    handle = planner.model.register_forward_hook(lambda *a: calls.append(1))
+    return calls, handle
+
+
+def test_warm_start_runs_only_the_late_steps_and_keeps_the_plans(planner):
+    goal = parse_goal("reach:x=5,y=5,at=any", planner.state_dims)
+    start = np.array([[3.0, 3.0, 0.0, 0.0]], np.float32)
+    cold_settings = SamplerSettings(samples=16, method="ddim", steps=10, scale=0.0)
+    calls, handle = count_calls(planner)
+    try:
+        cold = sample_plans(planner, goal, start, cold_settings, seed=0)
+        n_cold = len(calls)
+        warm = sample_plans(planner, goal, start, cold_settings, seed=1, init=cold.plans)
+        n_warm = len(calls) - n_cold
+    finally:
+        handle.remove()
+    assert n_cold == 10 and n_warm == 3  # warm_fraction 0.3 of the schedule: 3 of 10 DDIM steps
+    other = sample_plans(planner, goal, start, cold_settings, seed=1)
+    warm_gap = np.abs(warm.plans[..., :2] - cold.plans[..., :2]).mean()
+    cold_gap = np.abs(other.plans[..., :2] - cold.plans[..., :2]).mean()
+    assert warm_gap < 0.3 * cold_gap, (warm_gap, cold_gap)  # the warm plans stay near the ones they refine
+    np.testing.assert_allclose(warm.plans[0, :, 0], np.repeat(start, 16, axis=0))
+    with pytest.raises(DogError, match="warm-start plans"):
+        sample_plans(planner, goal, start, cold_settings, init=cold.plans[:, :4])
+
+
+def test_shift_plans_drops_the_past_and_extends_the_end():
+    plans = np.zeros((1, 2, 8, 4), np.float32)
+    plans[..., 0] = np.arange(8)  # x = i, moving at vx = 50 m/s so one plan step of stride 2 is 1 m
+    plans[..., 2] = 50.0
+    out = shift_plans(plans, 3, stride=2)
+    np.testing.assert_allclose(out[0, 0, :5, 0], [3, 4, 5, 6, 7])
+    np.testing.assert_allclose(out[0, 0, 5:, 0], [8, 9, 10])
+    assert out.shape == plans.shape
+
+
+def test_bench_tiny_reports_every_configuration(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--tiny", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    names = [c["name"] for c in report["configs"]]
+    assert names[0] == "reference" and len(names) >= 4
+    for c in report["configs"]:
+        assert c["p50_ms"] > 0 and c["p95_ms"] >= c["p50_ms"] and c["speedup"] > 0
+        assert set(c["success"]) == {"to-destination", "zero-shot"}
+    assert report["fastest_keeping_quality"] in names
+    assert {(r["samples"], r["horizon"]) for r in report["scaling"]["rows"]} >= {(16, 64), (256, 64), (64, 128)}
+    assert report["recording"]["on"]["p50_ms"] > 0 and report["recording"]["off"]["ms_per_env_step"] > 0
+    assert "| reference |" in capsys.readouterr().out
