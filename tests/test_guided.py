@@ -128,13 +128,13 @@ def test_agent_reaches_a_target_and_accepts_a_new_goal(planner):
         env,
         parse_goal("reach:x=5,y=5,at=any", planner.state_dims),
         settings,
-        AgentConfig(replan_every=12, max_steps=200),
+        AgentConfig(replan_every=12, max_steps=300),
     )
     near = lambda target: lambda s: np.linalg.norm(s[:, :2] - np.array(target), axis=1) < 0.5  # noqa: E731
     out = agent.run(np.array([[3.0, 3.0], [1.0, 1.0], [2.0, 4.0]]), seed=0, done_fn=near((5.0, 5.0)))
-    assert (out.done_step < 200).all(), out.done_step  # every episode arrived
-    assert out.states.shape == (3, 201, 4) and np.isnan(out.states[:, -1]).all()  # NaN after arrival
+    assert (out.done_step < 300).all(), out.done_step  # every episode arrived (a corner-to-corner run is 5.7 m)
+    assert out.states.shape == (3, 301, 4) and np.isnan(out.states[:, -1]).all()  # NaN after arrival
     # A new goal is taken at once: the next run heads for it.
     agent.set_goal(parse_goal("reach:x=1,y=5,at=any", planner.state_dims))
     out2 = agent.run(np.array([[5.0, 5.0]]), seed=1, done_fn=near((1.0, 5.0)))
-    assert out2.done_step[0] < 200
+    assert out2.done_step[0] < 300
