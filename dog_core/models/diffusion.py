@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from dog_core.errors import DogError
+from dog_core.models.kinematics import KinematicConfig, kinematic_residuals
 
 PREDICTIONS = ("x0", "epsilon", "v")
 DEFAULT_SAMPLE_STEPS = 100
@@ -61,9 +62,10 @@ def cosine_alphas_cumprod(n_steps: int, s: float = 0.008) -> torch.Tensor:
 class GaussianDiffusion(nn.Module):
     """The schedule's buffers and the training loss and reverse steps that use them."""
 
-    def __init__(self, config: DiffusionConfig) -> None:
+    def __init__(self, config: DiffusionConfig, kinematics: KinematicConfig | None = None) -> None:
         super().__init__()
         self.config = config
+        self.kinematics = kinematics
         abar = cosine_alphas_cumprod(config.n_steps)
         buffers = {"abar": abar, "sqrt_abar": abar.sqrt(), "sqrt_1m_abar": (1 - abar).sqrt()}
         for name, value in buffers.items():
@@ -73,6 +75,12 @@ class GaussianDiffusion(nn.Module):
     @property
     def n_steps(self) -> int:
         return self.config.n_steps
+
+    def _net(self, model: nn.Module, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        """The network's raw output, with the kinematic residual channels when configured."""
+        if self.kinematics is None:
+            return model(x_t, t)
+        return model(x_t, t, kinematic_residuals(x_t, self.sqrt_1m_abar[t], self.kinematics))
 
     # -- training ----------------------------------------------------------------------------
     def q_sample(self, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
@@ -86,7 +94,7 @@ class GaussianDiffusion(nn.Module):
         noise = torch.randn(x0.shape, generator=generator)
         x_t = self.q_sample(x0, t, noise)
         x_t[:, 0] = x0[:, 0]
-        pred = model(x_t, t)
+        pred = self._net(model, x_t, t)
         if self.config.predict == "x0":
             target = x0
         elif self.config.predict == "epsilon":
@@ -99,7 +107,7 @@ class GaussianDiffusion(nn.Module):
     def x0_hat(self, model: nn.Module, x_t: torch.Tensor, t: int) -> torch.Tensor:
         """The denoised estimate of x_0 from x_t at step t (differentiable through the model)."""
         tt = torch.full((x_t.shape[0],), t, dtype=torch.long)
-        out = model(x_t, tt)
+        out = self._net(model, x_t, tt)
         if self.config.predict == "x0":
             return out
         if self.config.predict == "v":

@@ -28,6 +28,8 @@ class UnetConfig:
     kernel_size: int = 5
     groups: int = 8
     """GroupNorm groups; must divide every level's channel count."""
+    extra_inputs: int = 0
+    """Input channels beyond the state (e.g. kinematic residuals); the output is the state."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dim_mults", tuple(int(m) for m in self.dim_mults))
@@ -91,7 +93,7 @@ class TemporalUnet(nn.Module):
         super().__init__()
         self.config = config
         c = config
-        dims = [c.state_dim] + [c.dim * m for m in c.dim_mults]
+        dims = [c.state_dim + c.extra_inputs] + [c.dim * m for m in c.dim_mults]
         embed = c.dim
         self.time_embed = nn.Sequential(
             SinusoidalEmbedding(embed), nn.Linear(embed, embed * 4), nn.Mish(), nn.Linear(embed * 4, embed)
@@ -126,7 +128,9 @@ class TemporalUnet(nn.Module):
             )
         self.final = nn.Sequential(ConvBlock(c.dim, c.dim, k, g), nn.Conv1d(c.dim, c.state_dim, 1))
 
-    def forward(self, x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, t: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
+        if extra is not None:
+            x = torch.cat([x, extra], dim=-1)
         h = x.transpose(1, 2)  # [B, D, H]: convolve along time
         t_emb = self.time_embed(t)
         skips = []

@@ -17,6 +17,7 @@ import torch
 from dog_core.errors import DogError
 from dog_core.models.checkpoint import load_checkpoint, load_into
 from dog_core.models.diffusion import DiffusionConfig, GaussianDiffusion
+from dog_core.models.kinematics import KinematicConfig
 from dog_core.models.normalizer import LimitsNormalizer
 from dog_core.models.unet import TemporalUnet, UnetConfig
 
@@ -46,6 +47,7 @@ class DiffusionPlanner:
         try:
             unet = UnetConfig(**{**meta["unet"], "dim_mults": tuple(meta["unet"]["dim_mults"])})
             diffusion = DiffusionConfig(**meta["diffusion"])
+            kinematics = KinematicConfig.from_dict(meta["kinematics"]) if meta.get("kinematics") else None
             normalizer = LimitsNormalizer.from_dict(meta["normalizer"])
             horizon, stride, dims = int(meta["horizon"]), int(meta["stride"]), tuple(meta["state_dims"])
         except (KeyError, TypeError, ValueError) as e:
@@ -55,7 +57,7 @@ class DiffusionPlanner:
         model.eval()
         for p in model.parameters():
             p.requires_grad_(False)
-        return cls(model, GaussianDiffusion(diffusion), normalizer, horizon, stride, dims, meta)
+        return cls(model, GaussianDiffusion(diffusion, kinematics), normalizer, horizon, stride, dims, meta)
 
     @property
     def checkpoint_id(self) -> str:

@@ -7,7 +7,7 @@ default sizes are the shipped model's, chosen for a 2-core CPU (README: "The pla
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +18,7 @@ from dog_core.data.windows import ExecutorSamples, FlatEpisodes, PlannerWindows
 from dog_core.errors import DogError
 from dog_core.models.diffusion import DiffusionConfig, GaussianDiffusion
 from dog_core.models.executor import ExecutorConfig, MLPExecutor
+from dog_core.models.kinematics import KinematicConfig
 from dog_core.models.normalizer import LimitsNormalizer
 from dog_core.models.unet import TemporalUnet, UnetConfig
 from dog_core.scenes import Scene
@@ -35,6 +36,8 @@ class PlannerTrainConfig:
     stride: int = 2
     """k: env steps per plan step, so a plan looks (H - 1) * k env steps ahead."""
     loop: LoopConfig = field(default_factory=lambda: LoopConfig(steps=12_000, batch_size=128, lr=3e-4, lr_final=3e-5))
+    kinematic_features: bool = True
+    """Feed the denoiser the noise-scaled kinematic residuals of its input (models/kinematics.py)."""
 
     def __post_init__(self) -> None:
         if self.horizon % self.unet.horizon_multiple or self.horizon < 2:
@@ -80,8 +83,13 @@ def train_planner(
     flat, normalizer = _prepare(scene, dataset)
     windows = PlannerWindows(flat, config.horizon, config.stride)
     torch.manual_seed(config.loop.seed)
-    model = TemporalUnet(config.unet)
-    diffusion = GaussianDiffusion(config.diffusion)
+    kinematics = None
+    unet = config.unet
+    if config.kinematic_features:
+        kinematics = KinematicConfig.for_dims(scene.state_dims, normalizer, config.stride)
+        unet = replace(unet, extra_inputs=len(kinematics.pairs))
+    model = TemporalUnet(unet)
+    diffusion = GaussianDiffusion(config.diffusion, kinematics)
     states = normalizer.normalize(torch.from_numpy(flat.states))
 
     def loss_fn(net, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
@@ -92,7 +100,8 @@ def train_planner(
     meta = {
         "kind": "planner",
         **_data_meta(scene, dataset, normalizer),
-        "unet": config.unet.to_dict(),
+        "unet": unet.to_dict(),
+        "kinematics": kinematics.to_dict() if kinematics is not None else None,
         "diffusion": config.diffusion.to_dict(),
         "horizon": config.horizon,
         "stride": config.stride,
