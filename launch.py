@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def main() -> int:
@@ -17,8 +18,18 @@ def main() -> int:
     parser.add_argument("--recordings-dir", default="recordings", help="where the Record toggle writes (%(default)s)")
     args = parser.parse_args()
     from dog_core.errors import DogError
+    from dog_core.scenes import SCENES
     from playground.app import PlaygroundConfig, run
 
+    if args.scene not in SCENES:
+        ready = [n for n, sc in SCENES.items() if (Path(sc.checkpoint_dir) / "planner.json").is_file()]
+        others = [n for n in SCENES if n not in ready]
+        print(
+            f"error: unknown scene {args.scene!r}; with a checkpoint: {', '.join(ready) or 'none'}"
+            + (f"; without one yet (train it first): {', '.join(others)}" if others else ""),
+            file=sys.stderr,
+        )
+        return 2
     try:
         run(
             PlaygroundConfig(

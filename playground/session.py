@@ -149,6 +149,7 @@ class Session:
                 aspect=2.0,
             )
         self._term_handles: list = []
+        self._remove_buttons: list = []
         self._rebuild_term_rows()
 
         self.preset.on_update(lambda _: self._apply_preset())
@@ -167,9 +168,9 @@ class Session:
         self.client.scene.on_rect_select(modifier="shift")(self.on_rect_select)
 
     def _rebuild_term_rows(self) -> None:
-        for h in self._term_handles:
+        for h in self._term_handles + self._remove_buttons:
             h.remove()
-        self._term_handles = []
+        self._term_handles, self._remove_buttons = [], []
         from dog_core.goals.goal import parse_term
 
         with self.terms_folder:
@@ -182,7 +183,14 @@ class Session:
                 )
                 enabled.on_update(lambda ev, k=k: self._set_row(k, enabled=ev.target.value))
                 weight.on_update(lambda ev, k=k: self._set_row(k, weight=float(ev.target.value)))
+                remove = self.client.gui.add_button(f"remove {k}: {row.kind}", color="gray")
+                remove.on_click(lambda _, k=k: self.remove_row(k))
                 self._term_handles += [enabled, weight]
+                self._remove_buttons.append(remove)
+
+    def remove_row(self, k: int) -> None:
+        """Delete term row k (its remove button): an obstacle, the target, the path, any term."""
+        self._edit_rows(lambda rows: rows[:k] + rows[k + 1 :])
 
     def _set_row(self, k: int, **changes) -> None:
         with self.lock:

@@ -166,7 +166,10 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
             )
         )
         assert len(gr.obstacles_of(session.rows, session.dims)) == 3
-        session._edit_rows(lambda rows: rows[:-1])
+        session.remove_row(len(session.rows) - 1)  # its row's remove button
+        assert len(gr.obstacles_of(session.rows, session.dims)) == 2 and len(session._remove_buttons) == len(
+            session.rows
+        )
         session._set_row(0, weight=3.0)
         assert "w=3" in session.spec_text.value
         assert session.worker.wait_idle(120) and session.last_plan is not None
@@ -222,3 +225,17 @@ def test_the_session_recording_holds_every_tab_after_stop(app):
     assert agents and static["/world/walls"]
     assert any(rows[k] > 10 for k in agents)  # the run
     assert any(k.startswith("/events/tab") for k in rows)
+
+
+def test_launch_names_the_scenes_it_can_serve():
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "launch.py", "--scene", "maze2d-spiral"], capture_output=True, text=True, timeout=120
+    )
+    assert (
+        r.returncode == 2
+        and "unknown scene 'maze2d-spiral'" in r.stderr
+        and "with a checkpoint: maze2d-open" in r.stderr
+    )
