@@ -1,6 +1,6 @@
 """Click-to-lines latency of the playground in a real browser, and the server's peak memory.
 
-    python benchmarks/playground_latency.py [--clicks 30] [--port 8091] [--json OUT]
+    python benchmarks/playground_latency.py [--clicks 30] [--port 8091] [--json OUT] [--screenshot PNG]
 
 Starts `python launch.py` as its own process, drives Debian's chromium through playwright, clicks
 the floor `--clicks` times (each an accepted new target, seconds apart) and times each click from
@@ -44,6 +44,7 @@ def main() -> None:
     parser.add_argument("--clicks", type=int, default=30)
     parser.add_argument("--port", type=int, default=8091)
     parser.add_argument("--json", default=None)
+    parser.add_argument("--screenshot", default=None, help="save the page after the clicks (the README's image)")
     args = parser.parse_args()
     from playwright.sync_api import sync_playwright
 
@@ -87,6 +88,10 @@ def main() -> None:
                 if len(frames) > n_before:
                     latencies.append(1000 * (frames[n_before] - t0))
                 page.wait_for_timeout(1500)  # let the worker go idle between clicks
+            if args.screenshot:
+                page.mouse.click(box["x"] + box["width"] * 0.6, box["y"] + box["height"] * 0.42)
+                page.wait_for_timeout(3000)
+                page.screenshot(path=args.screenshot)
             browser.close()
         rss = peak_rss_mb(server.pid)
     finally:
@@ -109,9 +114,20 @@ def main() -> None:
 
 
 def _seen(payload, frames: list[float]) -> None:
+    """Note the arrival time of frames that carry the plan lines. viser frames are a 16-byte
+    header (two uint64 lengths) and a zstd payload (viser depends on zstandard)."""
+    import zstandard
+
+    now = time.perf_counter()
     data = payload if isinstance(payload, bytes) else payload.encode()
+    if data[16:20] == b"\x28\xb5\x2f\xfd":
+        size = int.from_bytes(data[:8], "little")
+        try:
+            data = zstandard.ZstdDecompressor().decompress(data[16:], max_output_size=max(size, 1) * 4 + (1 << 20))
+        except zstandard.ZstdError:
+            return
     if b"/session/plans" in data:
-        frames.append(time.perf_counter())
+        frames.append(now)
 
 
 if __name__ == "__main__":

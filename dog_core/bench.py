@@ -154,6 +154,14 @@ def replan_latencies(
     return lat[1:] if config.warm_start and len(lat) > 1 else lat
 
 
+def full_chain_ms(planner: DiffusionPlanner, reference: BenchConfig, samples: int) -> dict:
+    """One cold replan over every step of the training schedule (the literal full DDPM chain)."""
+    goal = parse_goal(SCENARIOS["to-destination"].goal, planner.state_dims)
+    settings = replace(reference.settings, samples=samples, steps=planner.diffusion.n_steps)
+    plan = sample_plans(planner, goal, np.array([PAPER_START]), settings, seed=0)
+    return {"steps": planner.diffusion.n_steps, "ms": plan.seconds * 1000}
+
+
 def recording_overhead(planner: DiffusionPlanner, executor, config: BenchConfig, replans: int) -> dict:
     """Replan latency and wall time per env step of the same rollout without and with a rerun recorder."""
     import tempfile
@@ -200,12 +208,13 @@ def run_bench(
     planner: DiffusionPlanner,
     executor,
     episodes: int = 100,
-    reference_episodes: int = 30,
+    reference_episodes: int = 20,
     samples: int = 64,
     replans: int = 30,
     reference_replans: int = 8,
     scaling_repeats: int = 5,
     max_steps: int = 250,
+    full_chain: bool = True,
     configs: list[BenchConfig] | None = None,
     progress=print,
 ) -> dict:
@@ -240,9 +249,11 @@ def run_bench(
             + "  ".join(f"{k} {100 * v:.0f}%" for k, v in res.success.items())
         )
     ref_p50 = float(np.percentile(results[0].latencies_ms, 50))
+    full = full_chain_ms(planner, configs[0], samples) if full_chain else None
     summaries = [r.summary(ref_p50) for r in results]
     fastest = _fastest_keeping_quality(summaries)
-    best = next(c for c in configs if c.name == fastest["name"])
+    quickest = min(summaries, key=lambda s: s["p50_ms"])  # speed tables: the quickest, whatever its quality
+    best = next(c for c in configs if c.name == quickest["name"])
     scaling = scaling_table(planner, best, scaling_repeats)
     recording = recording_overhead(planner, executor, best, replans)
     return {
@@ -253,8 +264,10 @@ def run_bench(
         "episodes": episodes,
         "configs": summaries,
         "fastest_keeping_quality": fastest["name"],
-        "scaling": {"config": fastest["name"], "rows": scaling},
-        "recording": {"config": fastest["name"], **recording},
+        "quickest": quickest["name"],
+        "scaling": {"config": quickest["name"], "rows": scaling},
+        "recording": {"config": quickest["name"], **recording},
+        "full_chain": full,
     }
 
 
@@ -296,7 +309,14 @@ def format_tables(report: dict) -> str:
             f"{100 * sc['to-destination']:.0f}% | {100 * sc['zero-shot']:.0f}% | {s['episodes']} | ~{per100:.0f} s | "
             f"{s['peak_rss_mb']:.0f} | {s['note']} |"
         )
-    lines += ["", f"fastest within 3 points of the reference: **{report['fastest_keeping_quality']}**", ""]
+    lines += ["", f"fastest within 3 points of the reference: **{report['fastest_keeping_quality']}**"]
+    if report.get("full_chain"):
+        fc = report["full_chain"]
+        lines.append(
+            f"(the literal full chain, all {fc['steps']} DDPM steps through the model, takes {fc['ms'] / 1000:.1f} s "
+            "per replan: one replan timed)"
+        )
+    lines.append("")
     lines += [f"| N | H | p50 ms ({report['scaling']['config']}, cold) |", "|---|---|---|"]
     for r in report["scaling"]["rows"]:
         lines.append(f"| {r['samples']} | {r['horizon']} | {r['p50_ms']:.0f} |")

@@ -392,7 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--scene", default=DEFAULT_SCENE)
     be.add_argument("--checkpoint", default=None)
     be.add_argument("--episodes", type=int, default=100, help="closed-loop episodes per fast configuration")
-    be.add_argument("--reference-episodes", type=int, default=30, help="episodes for the (slow) reference")
+    be.add_argument("--reference-episodes", type=int, default=20, help="episodes for the (slow) reference")
     be.add_argument("--replans", type=int, default=30, help="replans timed per configuration")
     be.add_argument("--threads", type=int, default=0, help="torch threads (default: torch's)")
     be.add_argument("--json", default=None)

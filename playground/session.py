@@ -33,9 +33,12 @@ from playground.world_meshes import ray_floor_hit, screen_ray
 
 PLAN_Z = 0.02
 DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.1, through_model=True)
-"""The Sampler panel's initial values: the fastest configuration of `python -m dog_core bench`
-that keeps the reference's success (README, "Interactive-rate replanning")."""
-DEFAULT_WARM = True
+"""The Sampler panel's initial values. `python -m dog_core bench` found no configuration under
+100 ms that keeps the paper-faithful reference's success (README, "Interactive-rate
+replanning"), so the default is the quickest one that stays close on to-destination (DDIM 10,
+gradient through the model, ~650 ms for 64 plans); the panel offers the fast ones."""
+DEFAULT_WARM = False
+"""Warm-started replans measured worse than cold ones in closed loop (bench): off by default."""
 PRESETS = {name: s.goal for name, s in SCENARIOS.items()}
 DT = 0.01
 REACHED = 0.5

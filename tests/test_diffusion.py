@@ -102,3 +102,22 @@ def test_respaced_ddpm_step_keeps_the_forward_marginal(t, t_prev):
     x_s = d.ddpm_step(x_t, x0, t, t_prev, gen)
     assert abs(x_s.mean().item() - d.sqrt_abar[t_prev].item() * 0.7) < 0.02
     assert abs(x_s.var().item() - (1 - d.abar[t_prev].item())) < 0.03 * (1 - d.abar[t_prev].item()) + 1e-4
+
+
+def test_inference_mish_is_the_same_function():
+    """The U-Net's no-grad Mish (one exp) must equal torch's, or fast sampling would change plans."""
+    from torch.nn import functional as F
+
+    from dog_core.models.unet import Mish
+
+    m = Mish().eval()
+    x = torch.linspace(-40, 40, 20001)
+    with torch.no_grad():
+        torch.testing.assert_close(m(x), F.mish(x), atol=5e-6, rtol=1e-5)
+    model = TemporalUnet(UnetConfig(dim=8, dim_mults=(1, 2), groups=4)).eval()
+    xt, t = torch.randn(3, 16, 4), torch.tensor([0, 5, 9])
+    with torch.no_grad():
+        fast = model(xt, t)
+    with torch.enable_grad():
+        exact = model(xt.requires_grad_(True), t)
+    torch.testing.assert_close(fast, exact.detach(), atol=1e-5, rtol=1e-5)

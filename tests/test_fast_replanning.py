@@ -11,7 +11,7 @@ import pytest
 from dog_core.cli import main
 from dog_core.errors import DogError
 from dog_core.goals import parse_goal
-from dog_core.planning.agent import shift_plans
+from dog_core.planning.agent import anchor_plans, shift_plans
 from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.scenes import get_scene
@@ -58,6 +58,16 @@ def test_shift_plans_drops_the_past_and_extends_the_end():
     np.testing.assert_allclose(out[0, 0, :5, 0], [3, 4, 5, 6, 7])
     np.testing.assert_allclose(out[0, 0, 5:, 0], [8, 9, 10])
     assert out.shape == plans.shape
+
+
+def test_anchor_plans_moves_the_plans_onto_the_agent():
+    plans = np.zeros((2, 3, 5, 4), np.float32)
+    plans[..., 0] = np.arange(5)
+    now = np.array([[1.0, 2.0, 0.5, 0.0], [0.0, 0.0, 0.0, 0.0]], np.float32)
+    out = anchor_plans(plans, now)
+    np.testing.assert_allclose(out[0, :, :, 0], np.arange(5)[None].repeat(3, 0) + 1.0)
+    np.testing.assert_allclose(out[0, :, 1:, 1], 2.0)
+    np.testing.assert_allclose(out[:, :, 0], now[:, None].repeat(3, 1))
 
 
 def test_bench_tiny_reports_every_configuration(tmp_path, capsys):

@@ -94,6 +94,15 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         session = next(iter(app.sessions.values()))
         assert session.worker.wait_idle(120) and session.last_plan is not None  # the initial fan
         assert session.last_plan.plans.shape[1] == session.settings().samples
+        # A slider typed in the real page re-plans with the new value (latest wins).
+        row = page.get_by_text("Samples", exact=True).locator(
+            "xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]"
+        )
+        number = row.locator("input.mantine-NumberInput-input").first
+        number.fill("16")
+        number.press("Enter")
+        assert wait_for(lambda: session.samples.value == 16, 20), "the slider change never reached the server"
+        assert wait_for(lambda: session.last_plan.plans.shape[1] == 16, 60), "no re-plan with the new sample count"
         before = gr.target_of(session.rows, session.dims)
         canvas = page.locator("canvas").first
         box = canvas.bounding_box()

@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from dog_core.errors import DogError
 
@@ -52,6 +53,18 @@ class UnetConfig:
         return asdict(self)
 
 
+class Mish(nn.Module):
+    """Mish, x tanh(softplus x). Training uses torch's kernel; inference the same function as
+    x - 2x / (e^x (e^x + 2) + 2), one exp instead of three transcendentals: torch's mish costs
+    ~6 ns per element on this CPU and was ~15% of a forward pass (same values to 2e-6)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.training or torch.is_grad_enabled() and x.requires_grad:
+            return F.mish(x)
+        e = torch.exp(x.clamp(max=20.0))
+        return x - 2 * x / (e * (e + 2) + 2)
+
+
 class SinusoidalEmbedding(nn.Module):
     def __init__(self, dim: int) -> None:
         super().__init__()
@@ -68,7 +81,7 @@ class ConvBlock(nn.Sequential):
     """Conv1d -> GroupNorm -> Mish."""
 
     def __init__(self, c_in: int, c_out: int, kernel: int, groups: int) -> None:
-        super().__init__(nn.Conv1d(c_in, c_out, kernel, padding=kernel // 2), nn.GroupNorm(groups, c_out), nn.Mish())
+        super().__init__(nn.Conv1d(c_in, c_out, kernel, padding=kernel // 2), nn.GroupNorm(groups, c_out), Mish())
 
 
 class ResidualTemporalBlock(nn.Module):
@@ -78,7 +91,7 @@ class ResidualTemporalBlock(nn.Module):
         super().__init__()
         self.block0 = ConvBlock(c_in, c_out, kernel, groups)
         self.block1 = ConvBlock(c_out, c_out, kernel, groups)
-        self.time_mlp = nn.Sequential(nn.Mish(), nn.Linear(embed_dim, c_out))
+        self.time_mlp = nn.Sequential(Mish(), nn.Linear(embed_dim, c_out))
         self.residual = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else nn.Identity()
 
     def forward(self, x: torch.Tensor, t_emb: torch.Tensor) -> torch.Tensor:
@@ -96,7 +109,7 @@ class TemporalUnet(nn.Module):
         dims = [c.state_dim + c.extra_inputs] + [c.dim * m for m in c.dim_mults]
         embed = c.dim
         self.time_embed = nn.Sequential(
-            SinusoidalEmbedding(embed), nn.Linear(embed, embed * 4), nn.Mish(), nn.Linear(embed * 4, embed)
+            SinusoidalEmbedding(embed), nn.Linear(embed, embed * 4), Mish(), nn.Linear(embed * 4, embed)
         )
         k, g = c.kernel_size, c.groups
         n = len(c.dim_mults)

@@ -73,6 +73,16 @@ def shift_plans(plans: np.ndarray, plan_steps: float, stride: int, dt: float = 0
     return np.concatenate([kept, tail], axis=-2)
 
 
+def anchor_plans(plans: np.ndarray, states: np.ndarray) -> np.ndarray:
+    """Translate each episode's plans [E, N, H, D] so their first position is where the agent is now
+    ([E, D]): the executed path drifts from the plan, and a warm start should not inherit the gap."""
+    out = plans.copy()
+    offset = states[:, None, None, :2] - plans[:, :, :1, :2]
+    out[..., :2] += offset
+    out[..., 0, :] = states[:, None, :]
+    return out
+
+
 class Agent:
     """Plans with a guided diffusion planner and acts with an executor, for E episodes at once."""
 
@@ -162,6 +172,7 @@ class Agent:
                     init = None
                     if cfg.warm_start and last_plan is not None and not self._goal_changed:
                         init = shift_plans(last_plan.plans, (t - plan_start) / self.planner.stride, self.planner.stride)
+                        init = anchor_plans(init, now)
                     plan = sample_plans(
                         self.planner, self.goal, now, self.settings, seed=seed + t, history=history, init=init
                     )
