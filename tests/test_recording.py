@@ -186,5 +186,6 @@ def test_interrupted_evaluate_leaves_a_readable_recording(tmp_path, sig):
     assert proc.returncode == 130 and "interrupted" in err
     rows, static, _ = read_rrd(path)
     n0 = rows["/world/unintentional/guided/ep_000/agent"]
-    assert n0 >= 50 and rows["/world/unintentional/guided/ep_001/agent"] == n0
-    assert rows["/speed/unintentional/guided/ep_000"] == n0 and static["/world/walls"]
+    n1 = rows["/world/unintentional/guided/ep_001/agent"]
+    assert n0 >= 50 and abs(n1 - n0) <= 1  # the interrupt may land between the two episodes' logs of a step
+    assert abs(rows["/speed/unintentional/guided/ep_000"] - n0) <= 1 and static["/world/walls"]
