@@ -44,7 +44,7 @@ class BenchConfig:
 
 
 def default_configs(samples: int) -> list[BenchConfig]:
-    """The reference first, then the fast candidates (the last is the playground's default)."""
+    """The reference first, then the fast candidates."""
     s = SamplerSettings(samples=samples, grad_norm="unit")
     return [
         BenchConfig(
