@@ -199,7 +199,10 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         session.run()
         assert wait_for(lambda: not session.running, 120), "the rollout never finished"
         assert wait_for(lambda: session.recording.last_rollout_path is not None, 10)
-        assert np.hypot(*(session.state[:2] - np.array([x, y]))) < 0.5
+        # The target is where the drag above left it, not where the click put it.
+        target = gr.target_of(session.rows, session.dims)
+        assert target == (2.5, 4.5), session.status.content
+        assert np.hypot(*(session.state[:2] - np.array(target))) < 0.5, session.status.content
         assert len(session.history) > 10 and session.sim_time > 0.1
         steps = session.env_step
         assert session._plotted_terms[0] == "total" and "reach" in session._plotted_terms  # per-term energies
