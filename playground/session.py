@@ -80,6 +80,7 @@ class Session:
         self.sim_time = 0.0
         self.env = PointMazeEnv(shared.layout)
         self._rollout_thread: threading.Thread | None = None
+        self.closed = False
         # The plan the agent follows: its chosen plan and the env step whose state it started from.
         self._followed: tuple[np.ndarray, int] | None = None
         self.env_step = 0
@@ -345,7 +346,8 @@ class Session:
             self._followed = (plan.best()[0], step)
             self._in_force = {"total": float(plan.energy[0, c])} | {k: float(v[0, c]) for k, v in plan.terms.items()}
         self.recording.replan(step, plan, goal.to_spec(), self.settings().describe())
-        self._draw_plan(plan)
+        if not self.closed:  # a plan that finishes after its tab closed has no page to go to
+            self._draw_plan(plan)
 
     def _warm_init(self, goal, step: int) -> np.ndarray | None:
         """While running with warm starts on: the last plans shifted by the steps since, if they
@@ -694,6 +696,7 @@ class Session:
 
     def close(self) -> None:
         self._stop_reason = "tab closed"
+        self.closed = True
         self.running = False
         if self._rollout_thread is not None:
             self._rollout_thread.join(timeout=5.0)

@@ -1,0 +1,154 @@
+"""The playground server driven over its websocket, with no browser: the messages a page sends
+(camera, floor clicks, GUI edits, button presses) go in, and what the page would draw comes back.
+
+Checks what a user relies on: a click moves the target and a new plan distribution reaches the
+page; a slider re-plans with its value; two clients keep separate targets; bad input gets a
+notification in that tab and the server keeps serving.
+"""
+
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+import pytest
+from viser_client import ViserTestClient
+
+from playground import goal_rows as gr
+from playground.app import Playground, PlaygroundConfig
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    out = tmp_path_factory.mktemp("server")
+    playground = Playground(PlaygroundConfig(port=free_port(), rollouts_dir=str(out / "rollouts")))
+    yield playground
+    playground.stop()
+
+
+def connect(app, known: set) -> tuple[ViserTestClient, object]:
+    """A new client, and the session the server made for it once its first plan is drawn."""
+    client = ViserTestClient(app.server.get_port())
+    assert client.wait(lambda: len(set(app.sessions) - known) == 1, 60), "the server never made a session"
+    (cid,) = set(app.sessions) - known
+    session = app.sessions[cid]
+    assert session.worker.wait_idle(120)
+    assert client.wait(lambda: len(client.line_segments("/session/plans")) >= 1, 30), "no plan fan reached the page"
+    return client, session
+
+
+def nearest(lines: np.ndarray, x: float, y: float) -> float:
+    return float(np.hypot(lines[:, 1, 0] - x, lines[:, 1, 1] - y).min())
+
+
+def test_a_click_and_a_slider_over_the_wire_replan(app):
+    client, session = connect(app, set())
+    try:
+        horizon = session.shared.planner.horizon
+        fans = client.line_segments("/session/plans")
+        assert fans[-1].shape[0] == session.settings().samples * (horizon - 1)  # N plans, H-1 segments each
+        x, y = 2.0, 4.0
+        assert session.shared.layout.is_free_point(x, y)
+        client.click_floor(x, y)
+        assert client.wait(lambda: gr.target_of(session.rows, session.dims) == (x, y), 20), "the click never landed"
+        assert client.wait(lambda: (client.position("/session/target") or (0, 0))[:2] == (x, y), 20)
+
+        def fan_bent_to_target() -> bool:  # the newest chosen plan the page got passes the target
+            chosen = client.line_segments("/session/chosen")
+            return len(client.line_segments("/session/plans")) > len(fans) and nearest(chosen[-1], x, y) < 0.5
+
+        assert client.wait(fan_bent_to_target, 120), "no new plan towards the clicked target reached the page"
+        assert client.wait(lambda: f"x={x:.3g}" in str(client.gui_value("Spec")), 20)  # the spec text follows
+
+        # A slider typed on the page re-plans with its value (and the fan has that many plans).
+        client.set_gui("Samples", 16)
+        assert client.wait(lambda: session.samples.value == 16, 20)
+        assert client.wait(lambda: client.line_segments("/session/plans")[-1].shape[0] == 16 * (horizon - 1), 120)
+
+        # Run over the wire: the agent moves in physics and its trail is drawn; Pause stops it.
+        client.press("Run")
+        assert client.wait(lambda: session.env_step > 10, 60), "Run did not start a rollout"
+        client.press("Pause")
+        assert client.wait(lambda: not session.running, 20)
+        assert len(client.line_segments("/session/trail")) >= 1
+        assert client.position("/session/agent")[:2] != tuple(session.start[:2])
+        client.press("Reset")
+        assert client.wait(lambda: session.env_step == 0, 20)
+    finally:
+        client.close()
+    assert client.wait(lambda: len(app.sessions) == 0, 20), "a closed tab's session was never dropped"
+
+
+def test_two_clients_keep_separate_targets(app):
+    a, sa = connect(app, set())
+    b, sb = connect(app, {sa.client.client_id})
+    try:
+        a.click_floor(2.0, 4.0)
+        b.click_floor(4.0, 2.0)
+        assert a.wait(lambda: gr.target_of(sa.rows, sa.dims) == (2.0, 4.0), 20)
+        assert b.wait(lambda: gr.target_of(sb.rows, sb.dims) == (4.0, 2.0), 20)
+        assert a.wait(lambda: (a.position("/session/target") or (0, 0))[:2] == (2.0, 4.0), 20)
+        assert b.wait(lambda: (b.position("/session/target") or (0, 0))[:2] == (4.0, 2.0), 20)
+        # Each page's newest fan heads for its own target, not the other's.
+        assert a.wait(lambda: nearest(a.line_segments("/session/chosen")[-1], 2.0, 4.0) < 0.5, 120)
+        assert b.wait(lambda: nearest(b.line_segments("/session/chosen")[-1], 4.0, 2.0) < 0.5, 120)
+        assert "x=2" in a.gui_value("Spec") and "x=4" in b.gui_value("Spec")
+    finally:
+        a.close()
+        b.close()
+    assert a.wait(lambda: len(app.sessions) == 0, 20)
+
+
+def test_bad_input_gets_a_notification_and_the_server_keeps_serving(app):
+    client, session = connect(app, set())
+    try:
+        target = gr.target_of(session.rows, session.dims)
+
+        def told(title: str, count: int) -> bool:
+            return sum(t == title for t, _ in client.notifications()) >= count
+
+        client.click_floor(20.0, 20.0)  # off the maze
+        assert client.wait(lambda: told("Outside the maze", 1), 20)
+        client.click_ray((3.0, 3.0, 10.0), (0.0, 0.0, 1.0))  # at the sky: never meets the floor
+        assert client.wait(lambda: told("Outside the maze", 2), 20)
+        assert gr.target_of(session.rows, session.dims) == target
+
+        bad_specs = {
+            "reach:x=oops": "oops",
+            "expr:__import__('os')": "__import__",
+            "expr:x.real": "real",
+            "reach:q=3": "q",
+        }
+        for k, (spec, named) in enumerate(bad_specs.items(), start=1):
+            client.set_gui("Spec", spec)
+            assert client.wait(lambda k=k: told("Error", k), 20), f"no error for {spec!r}"
+            assert named in client.notifications()[-1][1], client.notifications()[-1]
+            assert gr.target_of(session.rows, session.dims) == target  # nothing lost
+        # A typed expression that overflows for every plan (e^50 squared is inf in float32): it
+        # parses, the planner refuses it, in this tab.
+        client.set_gui("Spec", "expr:mean(exp(100*x) * exp(100*y))")
+        assert client.wait(lambda: told("Error", len(bad_specs) + 1), 60), client.notifications()
+        assert "not finite for any plan" in client.notifications()[-1][1]
+        # A circle over the agent is refused.
+        client.set_gui("Click sets", "circle")
+        assert client.wait(lambda: session.mode.value == "circle", 20)
+        client.click_floor(float(session.state[0]), float(session.state[1]))
+        assert client.wait(lambda: told("Not added", 1), 20)
+        assert gr.obstacles_of(session.rows, session.dims) == []
+        # A value the widget cannot hold (text into a number slider): viser drops it; nothing breaks.
+        client.set_gui("Samples", "many")
+        # ... and after all of that the same tab still plans from a good click.
+        client.set_gui("Click sets", "target")
+        assert client.wait(lambda: session.mode.value == "target", 20)
+        client.click_floor(2.0, 4.0)
+        assert client.wait(lambda: gr.target_of(session.rows, session.dims) == (2.0, 4.0), 20)
+        assert session.worker.wait_idle(120) and session.last_plan is not None
+        assert client.closed_reason is None
+    finally:
+        client.close()

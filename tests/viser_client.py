@@ -1,0 +1,180 @@
+"""A browserless viser client for server-level tests: it speaks viser's websocket protocol.
+
+It connects like the web page does (subprotocol `viser-v<version>`), decodes every frame the server
+sends (16-byte header, zstd msgpack, then 8-byte-aligned raw buffers for numpy arrays), and sends
+the messages the page would: a camera pose (which makes it a real client: viser only hands a
+client to `on_client_connect` once it has a camera), floor clicks, GUI edits and button presses.
+Uses viser internals (`viser._messages`), which is why pyproject pins viser's minor version.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import msgspec
+import numpy as np
+import viser
+import zstandard
+from viser import _messages as vm
+from websockets.sync.client import connect
+
+
+def decode_frame(raw: bytes) -> list[dict[str, Any]]:
+    """One server frame -> its messages as dicts, numpy placeholders replaced by the arrays."""
+    size, compressed = int.from_bytes(raw[:8], "little"), int.from_bytes(raw[8:16], "little")
+    inner = msgspec.msgpack.decode(
+        zstandard.ZstdDecompressor().decompress(raw[16 : 16 + compressed], max_output_size=size)
+    )
+    buffers, offset = [], 16 + compressed
+    for length in inner["binaryBufferLengths"]:
+        offset += (8 - offset % 8) % 8
+        buffers.append(raw[offset : offset + length])
+        offset += length
+
+    def resolve(value):
+        if isinstance(value, dict):
+            if "__binary_index" in value and "dtype" in value:
+                return np.frombuffer(buffers[value["__binary_index"]], dtype=np.dtype(value["dtype"]))
+            return {k: resolve(v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [resolve(v) for v in value]
+        return value
+
+    return [resolve(m) for m in inner["messages"]]
+
+
+class ViserTestClient:
+    """One "browser tab" without a browser. All received messages are kept in arrival order."""
+
+    def __init__(self, port: int, image_size: tuple[int, int] = (800, 1200)) -> None:
+        self._ws = connect(
+            f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=None, open_timeout=30
+        )
+        self.messages: list[dict[str, Any]] = []
+        self._lock = threading.Lock()
+        self.closed_reason: str | None = None
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        height, width = image_size
+        self.send(
+            vm.ViewerCameraMessage(
+                wxyz=(1.0, 0.0, 0.0, 0.0),
+                position=(3.0, 3.0, 12.0),
+                fov=1.0,
+                near=0.01,
+                far=100.0,
+                image_height=height,
+                image_width=width,
+                look_at=(3.0, 3.0, 0.0),
+                up_direction=(0.0, 0.0, 1.0),
+            )
+        )
+
+    def _read(self) -> None:
+        try:
+            while True:
+                batch = decode_frame(self._ws.recv())
+                with self._lock:
+                    self.messages.extend(batch)
+        except Exception as e:  # noqa: BLE001 - the connection closed: remember why
+            self.closed_reason = f"{type(e).__name__}: {e}"
+
+    def send(self, message: vm.Message) -> None:
+        self._ws.send(msgspec.msgpack.encode(message.as_serializable_dict()))
+
+    def close(self) -> None:
+        self._ws.close()
+        self._reader.join(timeout=5.0)
+
+    # -- what the page would do --------------------------------------------------------------
+    def click_floor(self, x: float, y: float) -> None:
+        """A click whose ray comes straight down onto the floor point (x, y)."""
+        self.send(
+            vm.ScenePointerMessage(
+                event_type="click",
+                ray_origin=(x, y, 10.0),
+                ray_direction=(0.0, 0.0, -1.0),
+                screen_pos=((0.5, 0.5),),
+                modifier=None,
+            )
+        )
+
+    def click_ray(self, origin, direction) -> None:
+        self.send(
+            vm.ScenePointerMessage(
+                event_type="click",
+                ray_origin=tuple(origin),
+                ray_direction=tuple(direction),
+                screen_pos=((0.5, 0.5),),
+                modifier=None,
+            )
+        )
+
+    def set_gui(self, label: str, value: Any) -> None:
+        self.send(vm.GuiUpdateMessage(uuid=self.gui_uuid(label), updates={"value": value}))
+
+    def press(self, label: str) -> None:
+        self.set_gui(label, True)
+
+    # -- what the page would show ------------------------------------------------------------
+    def snapshot(self) -> list[dict[str, Any]]:
+        with self._lock:
+            return list(self.messages)
+
+    def gui_uuid(self, label: str) -> str:
+        """The newest GUI element with this label (rows are rebuilt on goal edits)."""
+        for m in reversed(self.snapshot()):
+            if m["type"].startswith("Gui") and m.get("props", {}).get("label") == label and "uuid" in m:
+                return m["uuid"]
+        raise KeyError(f"no GUI element labelled {label!r} reached this client")
+
+    def gui_value(self, label: str) -> Any:
+        """The element's value as this client last heard it (its creation, then any updates)."""
+        uuid, value = self.gui_uuid(label), None
+        for m in self.snapshot():
+            if m.get("uuid") == uuid:
+                if m["type"] == "GuiUpdateMessage":
+                    value = m["updates"].get("value", value)
+                elif "value" in m:
+                    value = m["value"]
+        return value
+
+    def notifications(self) -> list[tuple[str, str]]:
+        return [
+            (m["props"]["title"], m["props"]["body"])
+            for m in self.snapshot()
+            if m["type"] in ("NotificationShowMessage", "NotificationUpdateMessage")
+        ]
+
+    def line_segments(self, name: str) -> list[np.ndarray]:
+        """Every version of a line-segments node this client received: (N, 2, 3) points each."""
+        out = []
+        for m in self.snapshot():
+            if m["type"] == "LineSegmentsMessage" and m["name"] == name:
+                out.append(np.asarray(m["props"]["points"], np.float32).reshape(-1, 2, 3))
+            elif m["type"] == "SceneNodeUpdateMessage" and m["name"] == name and "points" in m["updates"]:
+                out.append(np.asarray(m["updates"]["points"], np.float32).reshape(-1, 2, 3))
+        return out
+
+    def position(self, name: str) -> tuple[float, float, float] | None:
+        """Where this client last placed a scene node (None: never created, or removed since)."""
+        where = None
+        for m in self.snapshot():
+            if m.get("name") != name:
+                continue
+            if m["type"] == "SetPositionMessage":
+                where = tuple(m["position"])
+            elif m["type"] == "RemoveSceneNodeMessage":
+                where = None
+        return where
+
+    def wait(self, predicate: Callable[[], bool], timeout: float = 60.0) -> bool:
+        end = time.time() + timeout
+        while time.time() < end:
+            if predicate():
+                return True
+            time.sleep(0.05)
+        return False
