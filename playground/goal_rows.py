@@ -125,5 +125,20 @@ def with_waypoint(rows: list[TermRow], x: float, y: float) -> list[TermRow]:
     return rows + [TermRow(f"follow:path={x:.3g} {y:.3g}")]
 
 
+def params_of(row: TermRow) -> str:
+    """What follows `kind:` in the row's spec: the part its parameter box shows and edits."""
+    return row.spec.split(":", 1)[1] if ":" in row.spec else ""
+
+
+def with_params(rows: list[TermRow], k: int, params: str, dims: tuple[str, ...]) -> list[TermRow]:
+    """Row k with its parameters replaced by typed text (its kind stays; raises DogError if bad).
+    A `w=` in the text sets the row's weight; otherwise the weight stays."""
+    row = rows[k]
+    term = parse_term(f"{row.kind}:{params}" if params.strip() else row.kind, dims)
+    typed = row_of(term)
+    weight = typed.weight if "w=" in params.replace(" ", "") else row.weight
+    return rows[:k] + [replace(row, spec=typed.spec, weight=weight)] + rows[k + 1 :]
+
+
 def without_kind(rows: list[TermRow], kind: str) -> list[TermRow]:
     return [r for r in rows if r.kind != kind]

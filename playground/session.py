@@ -153,6 +153,7 @@ class Session:
                 aspect=2.0,
             )
         self._term_handles: list = []
+        self._param_handles: list = []  # one text box per row: the term's parameters, editable
         self._remove_buttons: list = []
         self._rebuild_term_rows()
 
@@ -172,9 +173,9 @@ class Session:
         self.client.scene.on_rect_select(modifier="shift")(self.on_rect_select)
 
     def _rebuild_term_rows(self) -> None:
-        for h in self._term_handles + self._remove_buttons:
+        for h in self._term_handles + self._param_handles + self._remove_buttons:
             h.remove()
-        self._term_handles, self._remove_buttons = [], []
+        self._term_handles, self._param_handles, self._remove_buttons = [], [], []
         from dog_core.goals.goal import parse_term
 
         with self.terms_folder:
@@ -187,14 +188,40 @@ class Session:
                 )
                 enabled.on_update(lambda ev, k=k: self._set_row(k, enabled=ev.target.value))
                 weight.on_update(lambda ev, k=k: self._set_row(k, weight=float(ev.target.value)))
+                params = self.client.gui.add_text(f"params {k}: {row.kind}", initial_value=gr.params_of(row))
+                params.on_update(lambda ev, k=k: self._set_params(k, ev.target.value))
                 remove = self.client.gui.add_button(f"remove {k}: {row.kind}", color="gray")
                 remove.on_click(lambda _, k=k: self.remove_row(k))
                 self._term_handles += [enabled, weight]
+                self._param_handles.append(params)
                 self._remove_buttons.append(remove)
 
     def remove_row(self, k: int) -> None:
         """Delete term row k (its remove button): an obstacle, the target, the path, any term."""
         self._edit_rows(lambda rows: rows[:k] + rows[k + 1 :])
+
+    def _set_params(self, k: int, text: str) -> None:
+        """A row's parameter box was edited: re-parse that term; a bad edit is refused and undone."""
+        with self.lock:
+            if k >= len(self.rows) or text == gr.params_of(self.rows[k]):
+                return  # unchanged (or the echo of the server writing the box itself)
+            try:
+                edited = gr.with_params(self.rows, k, text, self.dims)
+            except DogError as e:
+                edited, old = None, gr.params_of(self.rows[k])
+                error = e
+        if edited is None:
+            self.show_error(error)
+            self._param_handles[k].value = old
+            return
+        if self.solid.value and any(self._covers_agent(s) for s in gr.obstacles_of(edited, self.dims)):
+            self.client.add_notification("Not changed", "that obstacle would cover the agent.", color="red")
+            self._param_handles[k].value = gr.params_of(self.rows[k])
+            return
+        self._edit_rows(lambda _: edited)
+
+    def _covers_agent(self, shape) -> bool:
+        return shape.distance(float(self.state[0]), float(self.state[1])) < PARTICLE_RADIUS
 
     def _set_row(self, k: int, **changes) -> None:
         with self.lock:
@@ -218,8 +245,10 @@ class Session:
         if rebuild and not same_rows:
             self._rebuild_term_rows()
         elif rebuild:
-            for row, enabled in zip(self.rows, self._term_handles[::2]):
+            for row, enabled, params in zip(self.rows, self._term_handles[::2], self._param_handles):
                 enabled.label = row.spec[:40]
+                if params.value != gr.params_of(row):
+                    params.value = gr.params_of(row)
         self._sync_spec_text()
         self.refresh()
 
@@ -304,7 +333,7 @@ class Session:
         self._add_obstacle(box)
 
     def _add_obstacle(self, shape) -> None:
-        if self.solid.value and shape.distance(float(self.state[0]), float(self.state[1])) < PARTICLE_RADIUS:
+        if self.solid.value and self._covers_agent(shape):
             self.client.add_notification(
                 "Not added", f"{shape.to_spec()} would cover the agent.", auto_close_seconds=4.0, color="red"
             )
@@ -468,7 +497,7 @@ class Session:
         with self.lock:
             moved = gr.with_obstacle_moved(self.rows, k, x, y)
             shape = gr.obstacles_of(moved, self.dims)[k]
-        if self.solid.value and shape.distance(float(self.state[0]), float(self.state[1])) < PARTICLE_RADIUS:
+        if self.solid.value and self._covers_agent(shape):
             self.status.content = f"{shape.to_spec()} would cover the agent"
             return
         self._edit_rows(lambda _: moved, rebuild=False)

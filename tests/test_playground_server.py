@@ -66,6 +66,13 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
         assert client.wait(fan_bent_to_target, 120), "no new plan towards the clicked target reached the page"
         assert client.wait(lambda: f"x={x:.3g}" in str(client.gui_value("Spec")), 20)  # the spec text follows
 
+        # A row's parameter box edits that term: the target moves to the typed point.
+        client.set_gui("params 0: reach", "x=4,y=2,at=any")
+        assert client.wait(lambda: gr.target_of(session.rows, session.dims) == (4.0, 2.0), 20)
+        assert client.wait(lambda: (client.position("/session/target") or (0, 0))[:2] == (4.0, 2.0), 20)
+        client.click_floor(x, y)  # and a click writes the box back
+        assert client.wait(lambda: client.gui_value("params 0: reach") == "x=2,y=4,at=any", 20)
+
         # A slider typed on the page re-plans with its value (and the fan has that many plans).
         client.set_gui("Samples", 16)
         assert client.wait(lambda: session.samples.value == 16, 20)
@@ -130,10 +137,16 @@ def test_bad_input_gets_a_notification_and_the_server_keeps_serving(app):
             assert client.wait(lambda k=k: told("Error", k), 20), f"no error for {spec!r}"
             assert named in client.notifications()[-1][1], client.notifications()[-1]
             assert gr.target_of(session.rows, session.dims) == target  # nothing lost
+        # A bad edit of a row's parameters is refused, and its box shows the term in force again.
+        client.set_gui("params 0: reach", "x=nope")
+        assert client.wait(lambda: told("Error", len(bad_specs) + 1), 20)
+        assert "nope" in client.notifications()[-1][1]
+        assert client.wait(lambda: client.gui_value("params 0: reach") == gr.params_of(session.rows[0]), 20)
+        assert gr.target_of(session.rows, session.dims) == target
         # A typed expression that overflows for every plan (e^50 squared is inf in float32): it
         # parses, the planner refuses it, in this tab.
         client.set_gui("Spec", "expr:mean(exp(100*x) * exp(100*y))")
-        assert client.wait(lambda: told("Error", len(bad_specs) + 1), 60), client.notifications()
+        assert client.wait(lambda: told("Error", len(bad_specs) + 2), 60), client.notifications()
         assert "not finite for any plan" in client.notifications()[-1][1]
         # A circle over the agent is refused.
         client.set_gui("Click sets", "circle")

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+import torch
 
 from dog_core.data.generate import GenerateConfig, generate_stream
 from dog_core.data.loader import OfflineDataset
@@ -67,6 +68,27 @@ def test_shipped_executor_tracks_dataset_trajectories(planner):
     learned = track_waypoints(env, windows, planner.stride, load_executor(SCENE.checkpoint_dir)).mean()
     pd = track_waypoints(env, windows, planner.stride, PDController()).mean()
     assert learned < 0.1 and learned < pd, (learned, pd)
+
+
+def test_shipped_executor_pushes_towards_waypoints_out_of_its_reach():
+    """A guided plan may ask for a next state faster than the data ever moves: the executor
+    shrinks the step to its reach (direction kept) and pushes towards it, not somewhere arbitrary."""
+    executor = load_executor(SCENE.checkpoint_dir)
+    assert executor.reach is not None and executor.reach.shape == (4,)
+    state = torch.tensor([[3.0, 3.0, 0.0, 0.0]] * 8)
+    angles = torch.arange(8) * (2 * np.pi / 8)
+    far = torch.stack([3 + 0.8 * torch.cos(angles), 3 + 0.8 * torch.sin(angles), 0 * angles, 0 * angles], 1)
+    near = executor.reachable(state, far)
+    step = near - state
+    assert (step.abs() <= executor.reach + 1e-6).all()
+    assert torch.allclose(
+        step[:, :2] / step[:, :2].norm(dim=1, keepdim=True), torch.stack([angles.cos(), angles.sin()], 1), atol=1e-5
+    )
+    inside = state + 0.5 * executor.reach
+    assert torch.equal(executor.reachable(state, inside), inside)  # a reachable waypoint is left alone
+    action = executor.act(state, far)
+    cos = (action * (far[:, :2] - state[:, :2])).sum(1) / (action.norm(dim=1) * 0.8)
+    assert (cos > 0.9).all(), cos  # every action points at its far waypoint
 
 
 def run_cli(*args):

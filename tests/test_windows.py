@@ -49,3 +49,12 @@ def test_executor_pairs_respect_delta_bounds():
     assert (s2[:, 1] <= ends).all()  # never past the episode's last state
     counts = np.bincount(delta, minlength=max_delta + 1)[1:]
     assert counts.min() > 0.6 * counts.mean()  # roughly uniform over 1..T_a
+
+
+def test_executor_reach_is_the_largest_change_within_t_a():
+    lengths = [5, 40, 2]
+    flat = FlatEpisodes.from_dataset(tagged_dataset(lengths))
+    # States are (episode, t, 0, 0): within an episode t changes by at most T_a over T_a steps,
+    # and never across episodes (the episode id would jump by 1 at every boundary).
+    np.testing.assert_array_equal(ExecutorSamples(flat, 3).reach(), [0.0, 3.0, 0.0, 0.0])
+    np.testing.assert_array_equal(ExecutorSamples(flat, 1).reach(), [0.0, 1.0, 0.0, 0.0])

@@ -82,6 +82,16 @@ class ExecutorSamples:
         if len(self.sources) == 0:
             raise DogError("the dataset has no transitions")
 
+    def reach(self) -> np.ndarray:
+        """Per state dim, the largest |s' - s| over every pair 1..T_a steps apart: how far the data
+        ever moves in the time the executor is trained to cover ([D])."""
+        f, out = self.flat, np.zeros(self.flat.states.shape[1], dtype=np.float64)
+        for d in range(1, self.max_delta + 1):
+            src = self.sources[self.sources + d <= self.last_of[self.sources]]
+            if len(src):
+                out = np.maximum(out, np.abs(f.states[src + d] - f.states[src]).max(axis=0))
+        return out.astype(np.float32)
+
     def sample(self, batch: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Arrays s [B, D], a [B, A], s' [B, D], Δ [B]."""
         src = np.empty(batch, dtype=np.int64)

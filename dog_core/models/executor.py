@@ -4,6 +4,13 @@
 (s, a, s') with s' taken Δ ~ Uniform(1..T_a) steps after s (Decision Diffuser's inverse dynamics
 is Δ = 1). `PDController` is the point mass's hand-written alternative: a PD law on the waypoint's
 position and velocity, D4RL's gains by default, so the two can be compared.
+
+A guided plan can ask for a next state no trajectory in the data could reach in T_a steps (a
+strong gradient moves waypoints faster than the dynamics allow). The MLP has never seen such a
+pair and its action is then arbitrary, often pointing away from the waypoint. So the learned
+executor first shrinks the step s' - s, direction kept, until every dim lies within the largest
+change the training pairs show (`reach`, stored with the checkpoint): it then pushes towards the
+waypoint as hard as the data ever did.
 """
 
 from __future__ import annotations
@@ -58,18 +65,29 @@ class MLPExecutor(nn.Module):
 class LearnedExecutor:
     """The trained MLP with its normaliser: physical states in, clipped actions out."""
 
-    def __init__(self, model: MLPExecutor, normalizer: LimitsNormalizer) -> None:
+    def __init__(self, model: MLPExecutor, normalizer: LimitsNormalizer, reach: torch.Tensor | None = None) -> None:
         self.model = model.eval()
         self.normalizer = normalizer
+        self.reach = reach
+        """[D] the largest |s' - s| per dim among the training pairs; None: waypoints used as given."""
 
     @property
     def config(self) -> ExecutorConfig:
         return self.model.config
 
+    def reachable(self, state: torch.Tensor, waypoint: torch.Tensor) -> torch.Tensor:
+        """The waypoint moved towards the state along s' - s until the step is within `reach`."""
+        if self.reach is None:
+            return waypoint
+        step = waypoint - state
+        over = (step.abs() / self.reach.to(step.dtype)).amax(dim=-1, keepdim=True)  # > 1: out of reach
+        return state + step / over.clamp(min=1.0)
+
     @torch.no_grad()
     def act(self, state: torch.Tensor, waypoint: torch.Tensor) -> torch.Tensor:
-        s = self.normalizer.normalize(state.float())
-        w = self.normalizer.normalize(waypoint.float())
+        state, waypoint = state.float(), waypoint.float()
+        s = self.normalizer.normalize(state)
+        w = self.normalizer.normalize(self.reachable(state, waypoint))
         return self.model(s, w).clamp(-1.0, 1.0)
 
 
@@ -96,8 +114,13 @@ def load_executor(directory: str | Path, hint: str = "") -> LearnedExecutor:
     try:
         config = ExecutorConfig(**meta["executor"])
         normalizer = LimitsNormalizer.from_dict(meta["normalizer"])
+        reach = meta.get("reach")  # absent in checkpoints trained before it existed
+        if reach is not None:
+            reach = torch.tensor([float(r) for r in reach], dtype=torch.float32)
+            if reach.shape != (config.state_dim,) or not bool(torch.isfinite(reach).all() and (reach > 0).all()):
+                raise ValueError(f"reach must be {config.state_dim} positive numbers, got {meta['reach']}")
     except (KeyError, TypeError, ValueError) as e:
         raise DogError(f"{meta_path} is missing or has a bad field: {e}") from None
     model = MLPExecutor(config)
     load_into(model, tensors, Path(directory) / "executor.safetensors")
-    return LearnedExecutor(model, normalizer)
+    return LearnedExecutor(model, normalizer, reach)

@@ -133,6 +133,7 @@ def train_executor(
         "kind": "executor",
         **_data_meta(scene, dataset, normalizer),
         "executor": ex.to_dict(),
+        "reach": pairs.reach().tolist(),
         "seed": config.loop.seed,
     }
     return train_loop(model, loss_fn, config.loop, out_dir, "executor", meta, progress=progress)
