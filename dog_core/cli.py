@@ -28,10 +28,18 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     from dog_core.scenes import get_scene
 
     scene = get_scene(args.scene)
+    if scene.layout is None and scene.name == "hopper":
+        return _generate_hopper(args)
     if scene.layout is None:
         raise DogError(f"scene {scene.name!r} has no maze data generator")
+    hopper_only = (args.level, args.policy, args.policy_out, args.ars_iterations, args.workers)
+    if any(v is not None for v in hopper_only):
+        raise DogError("--level, --policy, --policy-out, --ars-iterations and --workers are for --scene hopper")
     config = GenerateConfig(
-        steps=args.steps, seed=args.seed, action_noise=args.action_noise, episode_steps=args.episode_steps
+        steps=1_000_000 if args.steps is None else args.steps,
+        seed=args.seed,
+        action_noise=0.5 if args.action_noise is None else args.action_noise,
+        episode_steps=1000 if args.episode_steps is None else args.episode_steps,
     )
     dataset_id = args.dataset_id or scene.default_dataset_id
     check_dataset_id_free(dataset_id)
@@ -55,6 +63,60 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     for line in summarize(layout, stream, config.episode_steps).lines():
         print("  " + line)
     print(f"  generation speed: {config.steps / elapsed:,.0f} env steps/s")
+    return 0
+
+
+def _generate_hopper(args: argparse.Namespace) -> int:
+    """`generate --scene hopper`: train (--policy-out) or load (--policy) the ARS behaviour policy, then
+    record the D4RL-style levels."""
+    import os
+
+    from dog_core.data.ars import ARSConfig
+    from dog_core.data.generate import check_dataset_id_free
+    from dog_core.data.hopper import (
+        DEFAULT_POLICY_DIR,
+        HopperGenerateConfig,
+        load_behaviour,
+        parse_levels,
+        train_behaviour,
+    )
+
+    if args.episode_steps is not None:
+        raise DogError("--episode-steps is for the maze scenes; hopper episodes end when it falls or after 1000 steps")
+    if args.policy is not None and args.policy_out is not None:
+        raise DogError("give --policy (use a trained policy) or --policy-out (train a new one), not both")
+    workers = args.workers if args.workers is not None else max(1, min(os.cpu_count() or 1, 8))
+    config = HopperGenerateConfig(
+        levels=parse_levels(args.level or "all"),
+        steps=200_000 if args.steps is None else args.steps,
+        seed=args.seed,
+        action_noise=0.0 if args.action_noise is None else args.action_noise,
+        workers=workers,
+        dataset_id=args.dataset_id,
+    )
+    for level in config.levels:
+        check_dataset_id_free(config.dataset_id_for(level))
+    if args.policy_out is not None:
+        ars_kwargs = {} if args.ars_iterations is None else {"iterations": args.ars_iterations}
+        ars = ARSConfig(seed=args.seed, workers=workers, **ars_kwargs)
+        behaviour = train_behaviour(ars, args.policy_out, progress=not args.quiet)
+        t = behaviour.training
+        print(
+            f"trained ARS on Hopper-v5 (seed {ars.seed}): {t['env_steps']:,} env steps in {t['wall_s']:.0f} s "
+            f"({t['steps_per_s']:,.0f} steps/s, {workers} workers); wrote {args.policy_out}"
+        )
+    else:
+        behaviour = load_behaviour(args.policy or DEFAULT_POLICY_DIR)
+    for role, meta in (("expert", behaviour.expert_meta), ("medium", behaviour.medium_meta)):
+        ev = meta["evaluation"]
+        print(
+            f"  {role} policy: iteration {meta['iteration']}, return {ev['return_mean']:.0f} +- "
+            f"{ev['return_std']:.0f} over {ev['episodes']} episodes"
+        )
+    from dog_core.data.hopper import generate as generate_hopper
+
+    for report in generate_hopper(config, behaviour, progress=not args.quiet):
+        print(f"wrote dataset {report.line()}")
     return 0
 
 
@@ -147,6 +209,7 @@ def _cmd_sample(args: argparse.Namespace) -> int:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import json
+    from dataclasses import replace
 
     import numpy as np
 
@@ -184,16 +247,18 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     planner = DiffusionPlanner.load(directory, hint=hint)
     executor = load_executor(directory, hint=hint)
     settings = SamplerSettings(
-        samples=args.samples, method=args.sample_method, steps=args.steps, scale=args.scale, grad_norm=args.grad_norm
-    )
-    agent_cfg = AgentConfig(replan_every=args.replan_every, max_steps=args.max_steps)
+        samples=args.samples, method=args.sample_method, steps=args.steps, grad_norm=args.grad_norm
+    )  # the scale is each scenario's own unless --scale gives one for all
+    blend = {} if args.path_velocity is None else {"path_velocity": args.path_velocity}
+    agent_cfg = AgentConfig(replan_every=args.replan_every, max_steps=args.max_steps, **blend)
     recorder = _open_recorder(args.record, scene, planner, layout) if args.record else None
     results, report = [], {}
     try:
         for sc in scenarios:
             for method in methods:
+                scaled = replace(settings, scale=sc.scale if args.scale is None else args.scale)
                 results.append(
-                    _evaluate_one(planner, executor, layout, sc, method, start, settings, agent_cfg, args, recorder)
+                    _evaluate_one(planner, executor, layout, sc, method, start, scaled, agent_cfg, args, recorder)
                 )
                 report.setdefault(sc.name, {})[method] = results[-1].metrics
     finally:
@@ -203,7 +268,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     report_all = {
         "scene": scene.name,
         "checkpoint": str(directory),
-        "settings": settings.__dict__,
+        "settings": settings.__dict__,  # each scenario's "guidance_scale" is in its metrics
         "agent": agent_cfg.__dict__,
         "seed": args.seed,
         "scenarios": report,
@@ -320,13 +385,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     gen = sub.add_parser("generate", help="write a scene's offline dataset (Minari)")
     gen.add_argument("--scene", default=DEFAULT_SCENE, help="scene name (default %(default)s)")
-    gen.add_argument("--steps", type=int, default=1_000_000, help="env steps (default %(default)s)")
+    gen.add_argument(
+        "--steps", type=int, default=None, help="env steps (default 1000000 for mazes; hopper: 200000 per level)"
+    )
     gen.add_argument("--seed", type=int, default=0, help="random seed (default %(default)s)")
     gen.add_argument(
         "--dataset-id", default=None, help="Minari dataset id (default: the scene's, e.g. dog/maze2d-open-v0)"
     )
-    gen.add_argument("--action-noise", type=float, default=0.5, help="action noise std (default %(default)s)")
-    gen.add_argument("--episode-steps", type=int, default=1000, help="episode length (default %(default)s)")
+    gen.add_argument(
+        "--action-noise", type=float, default=None, help="action noise std (default 0.5 for mazes, 0 for hopper)"
+    )
+    gen.add_argument("--episode-steps", type=int, default=None, help="maze episode length (default 1000)")
+    gen.add_argument(
+        "--level",
+        default=None,
+        help="hopper: medium, medium-replay, expert, medium-expert, a comma list, or all (default all)",
+    )
+    gen.add_argument(
+        "--policy", default=None, help="hopper: behaviour policy dir to record (default assets/policies/hopper)"
+    )
+    gen.add_argument(
+        "--policy-out", default=None, help="hopper: train a new ARS behaviour policy (seeded by --seed) into this dir"
+    )
+    gen.add_argument("--ars-iterations", type=int, default=None, help="hopper: ARS updates with --policy-out")
+    gen.add_argument("--workers", type=int, default=None, help="hopper: rollout processes (default: CPU count)")
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
     gen.set_defaults(func=_cmd_generate)
 
@@ -366,7 +448,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"), default=None)
     ev.add_argument("--goal", default=None, help="a custom goal spec (runs one 'custom' scenario)")
     ev.add_argument("--obstacle", action="append", default=[], help="a solid obstacle spec (repeatable)")
-    ev.add_argument("--max-steps", type=int, default=250)
+    ev.add_argument("--max-steps", type=int, default=400)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument(
         "--method",
@@ -378,9 +460,18 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--samples", type=int, default=8, help="plans per episode per replan (default %(default)s)")
     ev.add_argument("--sample-method", choices=("ddpm", "ddim"), default="ddim")
     ev.add_argument("--steps", type=int, default=10, help="DDIM steps")
-    ev.add_argument("--scale", type=float, default=0.1)
+    ev.add_argument(
+        "--scale", type=float, default=None, help="guidance scale for every scenario (default: each its own)"
+    )
     ev.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
     ev.add_argument("--replan-every", type=int, default=12)
+    ev.add_argument(
+        "--path-velocity",
+        type=float,
+        default=None,
+        help="share of each waypoint's velocity implied by the plan's positions, 0..1 (0: the plan's own; "
+        "default: AgentConfig's)",
+    )
     ev.add_argument("--checkpoint", default=None)
     ev.add_argument("--json", default=None)
     ev.add_argument("--trajectories", default=None)

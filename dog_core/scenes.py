@@ -65,7 +65,30 @@ def _maze_scene(layout: str) -> Scene:
     )
 
 
+HOPPER_STATE_DIMS = ("z", "pitch", "thigh", "leg", "foot", "vx", "vz", "vpitch", "vthigh", "vleg", "vfoot")
+"""Hopper-v5's observation: torso height and pitch, the three joint angles, then the torso's forward,
+vertical and pitch velocities and the joints' velocities (velocities clipped to +-10 by the env)."""
+HOPPER_ACTION_DIMS = ("thigh", "leg", "foot")
+"""Torques on the thigh, leg and foot joints, each in [-1, 1]."""
+
+
+def _make_hopper(**kwargs) -> gym.Env:
+    return gym.make("Hopper-v5", **kwargs)
+
+
+HOPPER = Scene(
+    name="hopper",
+    env_id="Hopper-v5",
+    state_dims=HOPPER_STATE_DIMS,
+    action_dims=HOPPER_ACTION_DIMS,
+    max_episode_steps=1000,
+    default_dataset_id="dog/hopper-medium-expert-v0",
+    make_env=_make_hopper,
+    layout=None,
+)
+
 SCENES: dict[str, Scene] = {s.name: s for s in (_maze_scene(name) for name in LAYOUT_TEXTS)}
+SCENES[HOPPER.name] = HOPPER
 DEFAULT_SCENE = "maze2d-open"
 
 

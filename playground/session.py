@@ -23,8 +23,9 @@ from dog_core.envs.point_maze import PARTICLE_RADIUS, PointMazeEnv
 from dog_core.errors import DogError
 from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
 from dog_core.models.executor import PDController
-from dog_core.planning.agent import shift_plans
+from dog_core.planning.agent import AgentConfig, shift_plans
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
+from dog_core.planning.waypoints import position_velocity_pairs, with_path_velocities
 from dog_core.recording import RerunRecorder, energy_colors
 from dog_core.shapes import Box, Circle
 from playground import goal_rows as gr
@@ -42,6 +43,7 @@ DEFAULT_WARM = False
 PRESETS = {name: s.goal for name, s in SCENARIOS.items()}
 DT = 0.01
 REACHED = 0.5
+PATH_VELOCITY = AgentConfig().path_velocity  # waypoints as the headless agent makes them
 
 
 @dataclass
@@ -81,6 +83,7 @@ class Session:
         self.env = PointMazeEnv(shared.layout)
         self._rollout_thread: threading.Thread | None = None
         self.closed = False
+        self._pairs = position_velocity_pairs(shared.planner)
         # The plan the agent follows: its chosen plan and the env step whose state it started from.
         self._followed: tuple[np.ndarray, int] | None = None
         self.env_step = 0
@@ -273,6 +276,7 @@ class Session:
         name = self.preset.value
         if name in PRESETS:
             rows = gr.rows_from_spec(PRESETS[name], self.dims)
+            self.scale.value = SCENARIOS[name].scale  # the scale the scenario is measured with
             self._edit_rows(lambda _: rows)
             self.preset.value = name
 
@@ -372,7 +376,7 @@ class Session:
         plan = self._plan(goal, state, step, self._warm_init(goal, step))
         c = int(plan.chosen[0])
         with self.lock:
-            self._followed = (plan.best()[0], step)
+            self._followed = (with_path_velocities(plan.best()[0], *self._pairs, PATH_VELOCITY), step)
             self._in_force = {"total": float(plan.energy[0, c])} | {k: float(v[0, c]) for k, v in plan.terms.items()}
         self.recording.replan(step, plan, goal.to_spec(), self.settings().describe())
         if not self.closed:  # a plan that finishes after its tab closed has no page to go to

@@ -60,6 +60,8 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
     ):
         assert key in m, key
     assert m["episodes"] == 3 and "rank" in report["scenarios"]["hybrid"]
+    assert m["guidance_scale"] == SCENARIOS["hybrid"].scale  # no --scale: the scenario's own
+    assert report["scenarios"]["hybrid"]["rank"]["guidance_scale"] == 0.0  # sample-and-rank: unguided
     data = np.load(out_npz)
     states = data["hybrid/guided/states"]
     assert states.shape == (3, 61, 4) and list(data["dims"]) == ["x", "y", "vx", "vy"]

@@ -50,6 +50,37 @@ def test_path_length_signs_and_history():
     torch.testing.assert_close(tr2.grad[0, 1, :2], torch.tensor([1.0, 0.0]), atol=1e-3, rtol=0)
 
 
+def test_path_length_every_k_steps_ignores_zig_zags():
+    """Moving 1 m per step in x while jumping 1 m in y every other step: 8 m of real progress,
+    11.3 m of fine-grained path. At every=4 only the progress counts (and the last step is kept)."""
+    steps = [(float(i), float(i % 2)) for i in range(9)]
+    fine, coarse = parse_goal("move_far", DIMS), parse_goal("move_far:every=4", DIMS)
+    assert fine.energy(traj(*steps)).item() == pytest.approx(-8 * math.sqrt(2), abs=1e-3)
+    assert coarse.energy(traj(*steps)).item() == pytest.approx(-8.0, abs=1e-3)
+    assert parse_goal("path_length:sign=1,every=3", DIMS).energy(traj(*steps[:8])).item() == pytest.approx(
+        2 * math.hypot(3, 1) + math.hypot(1, 1), abs=1e-3
+    )  # steps 0, 3, 6 and the last, 7
+    assert coarse.to_spec() == "path_length:sign=-1,every=4"
+    with pytest.raises(DogError, match="every must be"):
+        parse_goal("stay_close:every=0.5", DIMS)
+
+
+def test_speed_term_reads_the_velocity_dims_past_the_start():
+    tr = torch.zeros(1, 3, 4, requires_grad=False)
+    tr[0, 0, 2:] = torch.tensor([9.0, 9.0])  # the measured start: not the plan's to change
+    tr[0, 1, 2:] = torch.tensor([3.0, 4.0])  # 5 m/s
+    tr[0, 2, 2:] = torch.tensor([0.0, 1.0])  # 1 m/s
+    tr.requires_grad_(True)
+    slow, fast = parse_goal("speed:sign=1", DIMS), parse_goal("speed:sign=-1", DIMS)
+    assert slow.energy(tr).item() == pytest.approx(3.0, abs=1e-4)
+    assert fast.energy(tr).item() == pytest.approx(-3.0, abs=1e-4)
+    slow.energy(tr).sum().backward()
+    torch.testing.assert_close(tr.grad[0, 1, 2:], torch.tensor([0.3, 0.4]), atol=1e-4, rtol=0)  # d|v|/dv / 2
+    assert tr.grad[0, 0].abs().sum() == 0 and tr.grad[0, :, :2].abs().sum() == 0
+    with pytest.raises(DogError, match="speed: sign"):
+        parse_goal("speed:sign=2", DIMS)
+
+
 def test_direction_right_bottom():
     g = parse_goal("direction:dx=1,dy=-1", DIMS)
     tr = traj((3, 3), (4, 2))

@@ -20,6 +20,7 @@ from dog_core.models.executor import load_executor
 from dog_core.planning.agent import Agent, AgentConfig
 from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
+from dog_core.planning.waypoints import position_velocity_pairs, with_path_velocities
 from dog_core.scenes import get_scene
 
 SCENE = get_scene("maze2d-open")
@@ -138,3 +139,26 @@ def test_agent_reaches_a_target_and_accepts_a_new_goal(planner):
     agent.set_goal(parse_goal("reach:x=1,y=5,at=any", planner.state_dims))
     out2 = agent.run(np.array([[5.0, 5.0]]), seed=1, done_fn=near((1.0, 5.0)))
     assert out2.done_step[0] < 300
+
+
+def test_waypoint_velocities_follow_the_plans_path(planner):
+    """A plan whose positions move at 2 m/s in x while its velocity channels say 0 (what strong
+    guidance leaves behind): blended waypoints take the velocity its positions imply."""
+    pairs, step_s = position_velocity_pairs(planner)
+    assert pairs == ((0, 2), (1, 3)) and step_s == pytest.approx(planner.stride * 0.01)
+    h = planner.horizon
+    plan = np.zeros((3, h, 4), np.float32)
+    plan[:, :, 0] = 1.0 + 2.0 * step_s * np.arange(h)
+    plan[:, :, 1] = 3.0
+    plan[:, 0, 2:] = (0.3, -0.1)  # the measured start keeps its own velocity
+    full = with_path_velocities(plan, pairs, step_s, 1.0)
+    np.testing.assert_allclose(full[:, 1:, 2], 2.0, rtol=1e-4)
+    np.testing.assert_allclose(full[:, 1:, 3], 0.0, atol=1e-4)
+    np.testing.assert_array_equal(full[:, 0], plan[:, 0])
+    np.testing.assert_array_equal(full[..., :2], plan[..., :2])  # positions never move
+    np.testing.assert_allclose(with_path_velocities(plan, pairs, step_s, 0.5)[:, 1:, 2], 1.0, rtol=1e-4)
+    assert with_path_velocities(plan, pairs, step_s, 0.0) is plan
+    consistent = full.copy()  # a plan that already agrees with itself is left as it is
+    np.testing.assert_allclose(with_path_velocities(consistent, pairs, step_s, 0.7), consistent, atol=1e-5)
+    with pytest.raises(DogError, match="path_velocity"):
+        AgentConfig(path_velocity=1.5)

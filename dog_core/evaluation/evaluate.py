@@ -100,6 +100,7 @@ def evaluate_scenario(
         "plan_latency_ms_p50": float(np.percentile(lat, 50)) if len(lat) else None,
         "plan_latency_ms_p95": float(np.percentile(lat, 95)) if len(lat) else None,
         "plans_per_call": episodes * settings.samples,
+        "guidance_scale": settings.scale,
     }
     ok = scenario.succeeded(final)
     if ok is not None:

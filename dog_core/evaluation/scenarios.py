@@ -30,6 +30,10 @@ class Scenario:
     """One line saying what success means, for the JSON."""
     stop_on_success: bool = False
     """End an episode as soon as its success test holds (arrival), like D4RL's maze2d."""
+    scale: float = 0.1
+    """Guidance scale it is measured with unless `--scale` says otherwise. Goals that a plan can
+    satisfy (reach a point, avoid a region) need only a nudge; goals with no optimum inside the
+    data (go fast, go slow, go right-bottom) need a stronger push to move the distribution."""
 
     def succeeded(self, final_xy: np.ndarray) -> np.ndarray | None:
         """Per-episode success from final positions [E, 2], or None where the scenario has no test."""
@@ -65,10 +69,13 @@ SCENARIOS: dict[str, Scenario] = {
             success="distance to (5, 5) < 0.5 (the episode ends on arrival)",
             stop_on_success=True,
         ),
-        Scenario("stay-close", "stay_close", success="none: compare path length with unintentional"),
-        Scenario("move-faraway", "move_far", success="none: compare path length with unintentional"),
+        Scenario("stay-close", "speed:sign=1", success="none: compare path length with unintentional", scale=0.3),
+        Scenario("move-faraway", "speed:sign=-1", success="none: compare path length with unintentional", scale=0.3),
         Scenario(
-            "direction", "direction:dx=1,dy=-1", success="final position in the right-bottom quadrant (x > 3, y < 3)"
+            "direction",
+            "direction:dx=1,dy=-1,at=mean",
+            success="final position in the right-bottom quadrant (x > 3, y < 3)",
+            scale=0.3,
         ),
         Scenario(
             "partial-x1",

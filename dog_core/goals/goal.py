@@ -4,7 +4,9 @@ Grammar (the same on the command line and in the UI), terms separated by `;`:
 
     reach:x=4,y=4[,at=any][,w=2]     goal as state (any subset of dims; at=any: closest step)
     partial:x=5                      some dims to values, the rest free
-    path_length:sign=1               +1 stay close, -1 move far (also: stay_close, move_far)
+    path_length:sign=1[,every=4]     +1 stay close, -1 move far (also: stay_close, move_far);
+                                     every=k: measured through every k-th plan step
+    speed:sign=1                     +1 slow (stay close), -1 fast (move far), by the velocity dims
     direction:dx=1,dy=-1             head towards a direction
     avoid:circle,cx=3,cy=3,r=0.6[,form=paper][,w=5]     keep out of a region (also box,x0=..)
     follow:path=1 1|3 3|5 1          stay near a polyline
@@ -31,6 +33,7 @@ from dog_core.goals.terms import (
     Partial,
     PathLength,
     Reach,
+    Speed,
 )
 from dog_core.shapes import parse_shape
 
@@ -41,6 +44,7 @@ KINDS = (
     "path_length",
     "stay_close",
     "move_far",
+    "speed",
     "direction",
     "avoid",
     "follow",
@@ -155,11 +159,15 @@ def parse_term(text: str, dims: tuple[str, ...]) -> GoalTerm:
         cls = Reach if kind == "reach" else Partial
         return cls(targets=targets, at=at, dims=dims, weight=weight)
     if kind in ("path_length", "stay_close", "move_far"):
-        _check_keys(kind, fields, {"sign"} if kind == "path_length" else set())
+        _check_keys(kind, fields, {"sign", "every"} if kind == "path_length" else {"every"})
         sign = {"stay_close": 1.0, "move_far": -1.0}.get(kind)
         if sign is None:
             sign = _number(kind, "sign", fields.get("sign", "1"))
-        return PathLength(sign=sign, dims=dims, weight=weight)
+        every = _number(kind, "every", fields.get("every", "1"))
+        return PathLength(sign=sign, every=every, dims=dims, weight=weight)
+    if kind == "speed":
+        _check_keys(kind, fields, {"sign"})
+        return Speed(sign=_number(kind, "sign", fields.get("sign", "1")), dims=dims, weight=weight)
     if kind == "direction":
         _check_keys(kind, fields, {"dx", "dy", "at"})
         return Direction(

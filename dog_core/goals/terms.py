@@ -95,11 +95,17 @@ class Partial(Reach):
 
 @dataclass
 class PathLength(GoalTerm):
-    """sign * the path length of the xy trace (history included): +1 stays close, -1 moves far."""
+    """sign * the path length of the xy trace (history included): +1 stays close, -1 moves far.
+
+    `every=k` measures the plan's trace through every k-th step only (and its last): a guided plan
+    can lengthen its fine-grained path by zig-zagging from step to step without going anywhere,
+    which the executor cannot follow; at k plan steps' resolution only real motion counts.
+    """
 
     kind: ClassVar[str] = "path_length"
     needs_history: ClassVar[bool] = True
     sign: float = 1.0
+    every: int = 1
     x: str = "x"
     y: str = "y"
 
@@ -107,15 +113,51 @@ class PathLength(GoalTerm):
         super().__post_init__()
         if self.sign not in (1.0, -1.0):
             raise DogError(f"path_length: sign must be 1 (stay close) or -1 (move far), got {self.sign:g}")
+        if self.every != int(self.every) or not 1 <= self.every <= 64:
+            raise DogError(f"path_length: every must be a whole number of plan steps in 1..64, got {self.every:g}")
+        self.every = int(self.every)
         self._idx = [_index(self.dims, self.x), _index(self.dims, self.y)]
 
     def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
         xy = traj[..., self._idx]
+        keep = list(range(0, xy.shape[1], self.every))
+        if keep[-1] != xy.shape[1] - 1:
+            keep.append(xy.shape[1] - 1)
+        xy = xy[:, keep]
         step = torch.sqrt(((xy[:, 1:] - xy[:, :-1]) ** 2).sum(-1) + 1e-9).sum(1)
         if history is not None and history.shape[-2] > 1:  # [T, D] shared or [B, T, D] per plan
             h = history[..., self._idx].to(traj.dtype)
             step = step + torch.sqrt(((h[..., 1:, :] - h[..., :-1, :]) ** 2).sum(-1) + 1e-9).sum(-1)
         return self.sign * step
+
+    def params_spec(self) -> str:
+        return f"sign={self.sign:g}" + (f",every={self.every}" if self.every != 1 else "")
+
+
+@dataclass
+class Speed(GoalTerm):
+    """sign * the plan's mean speed from its velocity dims: +1 stays close (slow), -1 moves far.
+
+    The path a plan covers is its speed times its duration; steering by the velocity channels
+    instead of the position trace cannot be gamed by step-to-step jumps (a `move_far` plan at
+    guidance scale 0.3 made a 118 m position trace in 64 steps while its velocities said 3.7 m/s),
+    and the denoiser's kinematics bring the positions along with the velocities.
+    """
+
+    kind: ClassVar[str] = "speed"
+    sign: float = 1.0
+    vx: str = "vx"
+    vy: str = "vy"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.sign not in (1.0, -1.0):
+            raise DogError(f"speed: sign must be 1 (slow: stay close) or -1 (fast: move far), got {self.sign:g}")
+        self._idx = [_index(self.dims, self.vx), _index(self.dims, self.vy)]
+
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        v = traj[:, 1:, self._idx]  # step 0 is the measured start, which no plan can change
+        return self.sign * torch.sqrt((v**2).sum(-1) + 1e-9).mean(1)
 
     def params_spec(self) -> str:
         return f"sign={self.sign:g}"

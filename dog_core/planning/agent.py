@@ -20,6 +20,7 @@ from dog_core.errors import DogError
 from dog_core.goals.goal import Goal
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
+from dog_core.planning.waypoints import position_velocity_pairs, with_path_velocities
 from dog_core.recording import RecordingError, RerunRecorder
 
 
@@ -36,10 +37,15 @@ class AgentConfig:
     warm_start: bool = False
     """Replan from the last plans shifted by the steps that passed and partly re-noised
     (`SamplerSettings.warm_fraction`), instead of from pure noise. A new goal always starts cold."""
+    path_velocity: float = 0.5
+    """How much of each waypoint's velocity is the one the plan's positions imply rather than the
+    plan's own velocity channels (0: the plan as sampled; see `dog_core.planning.waypoints`)."""
 
     def __post_init__(self) -> None:
         if self.replan_every < 1 or self.lookahead < 0 or self.max_steps < 1:
             raise DogError(f"need replan_every >= 1, lookahead >= 0, max_steps >= 1: {self}")
+        if not 0.0 <= self.path_velocity <= 1.0:
+            raise DogError(f"path_velocity must be in [0, 1], got {self.path_velocity}")
 
 
 @dataclass
@@ -143,6 +149,7 @@ class Agent:
 
         states[:, 0] = current()
         plan_start, chosen, last_plan = 0, None, None
+        pairs = position_velocity_pairs(self.planner)
         own = self.env.data
         names = episode_names or [f"episode_{e:03d}" for e in range(n_ep)]
         if len(names) != n_ep:
@@ -182,7 +189,8 @@ class Agent:
                         rollout.plans.append(plan)
                     if log is not None:
                         self._log_replan(log, names, alive, t, plan, in_force)
-                    chosen, plan_start, self._goal_changed = plan.best(), t, False
+                    chosen = with_path_velocities(plan.best(), *pairs, cfg.path_velocity)
+                    plan_start, self._goal_changed = t, False
                 due = (t - plan_start) // self.planner.stride + 1 + cfg.lookahead
                 waypoint = chosen[:, min(due, self.planner.horizon - 1)]
                 act = self.executor.act(torch.from_numpy(now), torch.from_numpy(waypoint.astype(np.float32)))

@@ -1,0 +1,539 @@
+"""Augmented Random Search (Mania, Guy & Recht 2018, "V2-t"): a behaviour policy trained here.
+
+The D4RL locomotion datasets cannot be downloaded here, so the project trains its own behaviour
+policy. ARS V2-t fits a linear policy a = M (x - mu) / sigma on running estimates of the state's
+mean and std, by evaluating N random directions of the weights (each +nu delta and -nu delta),
+keeping the b directions whose better side scored highest, and stepping along them scaled by the
+std of their returns. It reaches expert returns on Hopper in minutes of CPU, and everything it does
+follows from one seed: the directions and the env reset seeds come from one numpy Generator in the
+main process, so a run with any number of worker processes gives the same policy bit for bit.
+
+Policies are stored as safetensors (weights, state mean and std) plus a JSON sidecar, never pickle.
+
+Speed: Hopper-v5's physics (RK4, 4 substeps) costs most of each step, so `EpisodeRunner` steps
+MuJoCo directly for Hopper-v5 (about 1.4x gymnasium's `env.step`, with the same observations,
+rewards and terminations: tests/test_hopper_data.py checks them equal) and `ARSConfig.workers`
+spreads the rollouts over processes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from dog_core.errors import DogError
+
+POLICY_FORMAT = "dog-linear-policy-v1"
+
+
+# --------------------------------------------------------------------------------------------------
+# The policy
+
+
+@dataclass
+class LinearPolicy:
+    """a = clip(weights @ (obs - obs_mean) / obs_std, low, high): ARS's normalised linear policy."""
+
+    weights: np.ndarray  # [A, D] float64
+    obs_mean: np.ndarray  # [D] float64
+    obs_std: np.ndarray  # [D] float64
+    action_low: np.ndarray  # [A]
+    action_high: np.ndarray  # [A]
+
+    def affine(self, weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(W, b) with a = clip(W @ obs + b): the normalisation folded in, for fast rollouts."""
+        m = self.weights if weights is None else weights
+        w = m / self.obs_std
+        return w, -(w @ self.obs_mean)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        w, b = self.affine()
+        obs = np.asarray(obs, dtype=np.float64)
+        a = w @ obs + b if obs.ndim == 1 else obs @ w.T + b
+        return np.clip(a, self.action_low, self.action_high)
+
+    def save(self, stem: str | Path, meta: dict | None = None) -> None:
+        """Write `stem.safetensors` (the arrays) and `stem.json` (what they are and where from)."""
+        from safetensors.numpy import save_file
+
+        stem = Path(stem)
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        tensors = {
+            "weights": np.ascontiguousarray(self.weights, dtype=np.float64),
+            "obs_mean": np.ascontiguousarray(self.obs_mean, dtype=np.float64),
+            "obs_std": np.ascontiguousarray(self.obs_std, dtype=np.float64),
+            "action_low": np.ascontiguousarray(self.action_low, dtype=np.float64),
+            "action_high": np.ascontiguousarray(self.action_high, dtype=np.float64),
+        }
+        save_file(tensors, str(stem.with_suffix(".safetensors")), metadata={"format": POLICY_FORMAT})
+        info = {"format": POLICY_FORMAT, "obs_dim": int(self.weights.shape[1]), "act_dim": int(self.weights.shape[0])}
+        info.update(meta or {})
+        stem.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
+
+    @classmethod
+    def load(cls, stem: str | Path) -> tuple[LinearPolicy, dict]:
+        """Read a policy written by `save`; a missing or corrupt file is a one-line DogError."""
+        from safetensors import SafetensorError
+        from safetensors.numpy import load_file
+
+        stem = Path(stem)
+        st, js = stem.with_suffix(".safetensors"), stem.with_suffix(".json")
+        for p in (st, js):
+            if not p.is_file():
+                raise DogError(f"policy file {p} not found")
+        try:
+            meta = json.loads(js.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise DogError(f"policy file {js} is not valid JSON: {e}") from None
+        if not isinstance(meta, dict) or meta.get("format") != POLICY_FORMAT:
+            raise DogError(f"policy file {js} is not a {POLICY_FORMAT} file")
+        try:
+            t = load_file(str(st))
+        except (SafetensorError, OSError, ValueError) as e:
+            raise DogError(f"policy file {st} could not be read: {e}") from None
+        names = ("weights", "obs_mean", "obs_std", "action_low", "action_high")
+        missing = [n for n in names if n not in t]
+        if missing:
+            raise DogError(f"policy file {st} lacks {', '.join(missing)}")
+        w = t["weights"]
+        a, d = w.shape if w.ndim == 2 else (-1, -1)
+        shapes_ok = all(t[n].shape == (d,) for n in names[1:3]) and all(t[n].shape == (a,) for n in names[3:])
+        if w.ndim != 2 or not shapes_ok or d != meta.get("obs_dim") or a != meta.get("act_dim"):
+            raise DogError(f"policy file {st} has inconsistent shapes (weights {tuple(w.shape)})")
+        if not all(np.isfinite(t[n]).all() for n in names) or not (t["obs_std"] > 0).all():
+            raise DogError(f"policy file {st} holds non-finite weights or a non-positive std")
+        return cls(**{n: t[n].astype(np.float64) for n in names}), meta
+
+
+class RunningStat:
+    """Running mean and std of states (Chan et al.'s parallel merge), as ARS V2 normalises them."""
+
+    def __init__(self, dim: int) -> None:
+        self.n = 0
+        self.mean = np.zeros(dim)
+        self.m2 = np.zeros(dim)
+
+    def merge(self, x: np.ndarray) -> None:
+        x = np.asarray(x, dtype=np.float64)
+        if len(x) == 0:
+            return
+        nb, mb = len(x), x.mean(axis=0)
+        m2b = ((x - mb) ** 2).sum(axis=0)
+        n = self.n + nb
+        delta = mb - self.mean
+        self.mean = self.mean + delta * (nb / n)
+        self.m2 = self.m2 + m2b + delta**2 * (self.n * nb / n)
+        self.n = n
+
+    @property
+    def std(self) -> np.ndarray:
+        """The state std; 1 until two states were seen, and for any dim that never varied."""
+        if self.n < 2:
+            return np.ones_like(self.mean)
+        s = np.sqrt(self.m2 / (self.n - 1))
+        return np.where(s < 1e-8, 1.0, s)
+
+
+# --------------------------------------------------------------------------------------------------
+# Episodes
+
+
+@dataclass
+class Episode:
+    """One episode: observations [T+1, D] (the last is the final state), the rest [T]."""
+
+    observations: np.ndarray
+    actions: np.ndarray  # float32, as applied
+    rewards: np.ndarray
+    terminations: np.ndarray
+    truncations: np.ndarray
+    seed: int
+
+    @property
+    def steps(self) -> int:
+        return len(self.actions)
+
+    @property
+    def ret(self) -> float:
+        return float(self.rewards.sum())
+
+
+class EpisodeRunner:
+    """Runs episodes of an affine policy in one env, each from `env.reset(seed=...)`.
+
+    For gymnasium's Hopper-v5 with its default parameters the step is done on MuJoCo directly
+    (same physics call, observation, reward and health check as `HopperEnv.step`, without the
+    wrappers, the info dict and `mj_rnePostConstraint`, whose outputs Hopper never reads); any
+    other env goes through `env.step`.
+    """
+
+    def __init__(self, env_id: str, max_episode_steps: int, direct: bool = True) -> None:
+        import gymnasium as gym
+
+        try:
+            self.env = gym.make(env_id)
+        except gym.error.Error as e:
+            raise DogError(f"cannot make env {env_id!r}: {e}") from None
+        self.max_episode_steps = max_episode_steps
+        space = self.env.action_space
+        self.action_low = np.asarray(space.low, dtype=np.float64)
+        self.action_high = np.asarray(space.high, dtype=np.float64)
+        self.action_dtype = space.dtype
+        self.obs_dim = int(self.env.observation_space.shape[0])
+        self.act_dim = int(space.shape[0])
+        self.direct = direct and _is_default_hopper_v5(self.env.unwrapped)
+
+    def run(self, w: np.ndarray, b: np.ndarray, seed: int, action_noise: float = 0.0) -> Episode:
+        """One episode of a = clip(w @ obs + b [+ N(0, action_noise)]) from reset seed `seed`."""
+        obs0, _ = self.env.reset(seed=int(seed))
+        noise_rng = np.random.default_rng([int(seed), 7]) if action_noise > 0 else None
+        step = self._direct_step if self.direct else self._gym_step
+        t_max = self.max_episode_steps
+        obs = np.empty((t_max + 1, self.obs_dim))
+        act = np.empty((t_max, self.act_dim), dtype=self.action_dtype)
+        rew = np.empty(t_max)
+        term = np.zeros(t_max, dtype=bool)
+        trunc = np.zeros(t_max, dtype=bool)
+        obs[0] = obs0
+        o = obs[0]
+        lo, hi = self.action_low, self.action_high
+        t = 0
+        while t < t_max:
+            a = w @ o + b
+            if noise_rng is not None:
+                a += noise_rng.normal(0.0, action_noise, size=a.shape)
+            a = np.clip(a, lo, hi).astype(self.action_dtype)
+            act[t] = a
+            o, r, done = step(a)
+            obs[t + 1] = o
+            rew[t] = r
+            t += 1
+            if done:
+                term[t - 1] = True
+                break
+        if not term[t - 1]:
+            trunc[t - 1] = True
+        return Episode(
+            obs[: t + 1].copy(), act[:t].copy(), rew[:t].copy(), term[:t].copy(), trunc[:t].copy(), int(seed)
+        )
+
+    def _gym_step(self, a: np.ndarray) -> tuple[np.ndarray, float, bool]:
+        o, r, terminated, _, _ = self.env.unwrapped.step(a)
+        return o, float(r), bool(terminated)
+
+    def _direct_step(self, a: np.ndarray) -> tuple[np.ndarray, float, bool]:
+        import mujoco
+
+        u = self.env.unwrapped
+        model, data = u.model, u.data
+        qpos, qvel = data.qpos, data.qvel
+        x0 = qpos[0]
+        data.ctrl[:] = a
+        mujoco.mj_step(model, data, nstep=u.frame_skip)
+        o = np.concatenate((qpos[1:], np.clip(qvel, -10.0, 10.0)))
+        z, angle = qpos[1], qpos[2]
+        healthy = (
+            0.7 < z
+            and -0.2 < angle < 0.2
+            and bool(np.all(np.abs(qpos[2:]) < 100.0))
+            and bool(np.all(np.abs(qvel) < 100.0))
+        )
+        x_velocity = (qpos[0] - x0) / u.dt
+        reward = x_velocity + float(healthy) * 1.0 - 1e-3 * np.sum(np.square(a))
+        return o, float(reward), not healthy
+
+
+def _is_default_hopper_v5(u) -> bool:
+    """Whether `u` is gymnasium's HopperEnv v5 with the defaults `_direct_step` hard-codes."""
+    try:
+        from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
+    except ImportError:
+        return False
+    return (
+        type(u) is HopperEnv
+        and u.frame_skip == 4
+        and u._forward_reward_weight == 1.0
+        and u._ctrl_cost_weight == 1e-3
+        and u._healthy_reward == 1.0
+        and u._terminate_when_unhealthy
+        and tuple(u._healthy_state_range) == (-100.0, 100.0)
+        and tuple(u._healthy_z_range) == (0.7, float("inf"))
+        and tuple(u._healthy_angle_range) == (-0.2, 0.2)
+        and u._exclude_current_positions_from_observation
+    )
+
+
+# Worker processes: each holds one runner, built once.
+_RUNNER: EpisodeRunner | None = None
+
+
+def _init_worker(env_id: str, max_episode_steps: int) -> None:
+    global _RUNNER
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _RUNNER = EpisodeRunner(env_id, max_episode_steps)
+
+
+def _run_jobs(jobs: list[tuple[np.ndarray, np.ndarray, int, float]]) -> list[Episode]:
+    assert _RUNNER is not None
+    return [_RUNNER.run(w, b, seed, noise) for w, b, seed, noise in jobs]
+
+
+class RolloutPool:
+    """Runs batches of episodes in this process (workers=1) or in worker processes, in order."""
+
+    def __init__(self, env_id: str, max_episode_steps: int, workers: int = 1) -> None:
+        self.runner = EpisodeRunner(env_id, max_episode_steps)
+        self.workers = workers
+        self._pool: ProcessPoolExecutor | None = None
+        if workers > 1:
+            import multiprocessing
+
+            self._pool = ProcessPoolExecutor(
+                max_workers=workers,
+                # fork on Linux: workers start at once and need no `if __name__ == "__main__"` guard
+                mp_context=multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn"),
+                initializer=_init_worker,
+                initargs=(env_id, max_episode_steps),
+            )
+
+    def run(self, jobs: Sequence[tuple[np.ndarray, np.ndarray, int, float]]) -> list[Episode]:
+        """The episodes of `jobs` (w, b, reset seed, action noise), in the order given."""
+        jobs = list(jobs)
+        if self._pool is None or len(jobs) < 2:
+            return [self.runner.run(*j) for j in jobs]
+        k = min(self.workers, len(jobs))
+        # interleaved chunks balance short and long episodes; the results are put back in order
+        chunks = [jobs[i::k] for i in range(k)]
+        parts = list(self._pool.map(_run_jobs, chunks))
+        out: list[Episode | None] = [None] * len(jobs)
+        for i, part in enumerate(parts):
+            for j, ep in enumerate(part):
+                out[i + j * k] = ep
+        return out  # type: ignore[return-value]
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> RolloutPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def evaluate(policy: LinearPolicy, pool: RolloutPool, seeds: Sequence[int], action_noise: float = 0.0) -> list[Episode]:
+    """Episodes of `policy` from the given reset seeds."""
+    w, b = policy.affine()
+    return pool.run([(w, b, int(s), action_noise) for s in seeds])
+
+
+# --------------------------------------------------------------------------------------------------
+# Training
+
+
+@dataclass(frozen=True)
+class ARSConfig:
+    """ARS V2-t. The defaults are the paper's Hopper settings (its Table 9: alpha 0.01, nu 0.025,
+    N 8, b 4, alive bonus shifted out of the training reward)."""
+
+    env_id: str = "Hopper-v5"
+    iterations: int = 500
+    """Policy updates."""
+    directions: int = 8
+    """N: random directions per update (2N episodes)."""
+    top_directions: int = 4
+    """b: directions kept for the update, ranked by max(r+, r-)."""
+    step_size: float = 0.01
+    """alpha."""
+    noise: float = 0.025
+    """nu: the perturbation scale."""
+    reward_shift: float = 1.0
+    """Subtracted from every training reward (Hopper's alive bonus, so that standing still is not a
+    local optimum); the returns reported are the env's own."""
+    max_episode_steps: int = 1000
+    eval_every: int = 10
+    """Evaluate the unperturbed policy every this many updates (and before the first)."""
+    eval_episodes: int = 5
+    seed: int = 0
+    workers: int = 1
+    """Processes for the rollouts; the result does not depend on it."""
+    stop_return: float | None = None
+    """Stop early once an evaluation's mean return reaches this."""
+
+    def __post_init__(self) -> None:
+        for name in (
+            "iterations",
+            "directions",
+            "top_directions",
+            "max_episode_steps",
+            "eval_every",
+            "eval_episodes",
+            "workers",
+        ):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v <= 0:
+                raise DogError(f"ARS {name} must be a positive integer, got {v!r}")
+        if self.top_directions > self.directions:
+            raise DogError(f"ARS top_directions ({self.top_directions}) exceeds directions ({self.directions})")
+        for name in ("step_size", "noise"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise DogError(f"ARS {name} must be a finite number > 0, got {v!r}")
+
+
+@dataclass
+class Snapshot:
+    """The policy after `iteration` updates, with its evaluation."""
+
+    iteration: int
+    policy: LinearPolicy
+    eval_mean: float
+    eval_std: float
+    env_steps: int
+    """Training env steps run before this snapshot."""
+
+
+@dataclass
+class ARSResult:
+    """What a training run produced: the final policy, the evaluated snapshots and the curve."""
+
+    config: ARSConfig
+    policy: LinearPolicy
+    snapshots: list[Snapshot]
+    curve: list[dict] = field(default_factory=list)
+    """Per update: iteration, mean and max return of its 2N episodes, env steps so far."""
+    env_steps: int = 0
+    wall_s: float = 0.0
+    log: list[Episode] = field(default_factory=list)
+    """Every training episode in order, when `train(..., record=True)`."""
+
+    @property
+    def best(self) -> Snapshot:
+        return max(self.snapshots, key=lambda s: s.eval_mean)
+
+
+def eval_seeds(seed: int, n: int) -> list[int]:
+    """Fixed reset seeds for evaluations: the same for every snapshot of a run, apart from training's."""
+    return [int(s) for s in np.random.default_rng([seed, 1]).integers(0, 2**31 - 1, size=n)]
+
+
+def train(
+    config: ARSConfig,
+    progress: bool = True,
+    stop_at_iteration: int | None = None,
+    record: bool = False,
+    evaluate_snapshots: bool = True,
+    on_snapshot: Callable[[Snapshot], None] | None = None,
+) -> ARSResult:
+    """Run ARS V2-t. With `record`, keep every training episode (for medium-replay); with
+    `stop_at_iteration=k`, stop after k updates (replaying a run's start bit for bit)."""
+    rng = np.random.default_rng(config.seed)
+    t0 = time.perf_counter()
+    iterations = config.iterations if stop_at_iteration is None else min(stop_at_iteration, config.iterations)
+    with RolloutPool(config.env_id, config.max_episode_steps, config.workers) as pool:
+        r = pool.runner
+        d, a = r.obs_dim, r.act_dim
+        weights = np.zeros((a, d))
+        stat = RunningStat(d)
+        seeds_eval = eval_seeds(config.seed, config.eval_episodes)
+        result = ARSResult(config=config, policy=_policy(weights, stat, r), snapshots=[])
+        steps = 0
+
+        def snapshot(it: int) -> bool:
+            policy = _policy(weights, stat, r)
+            result.policy = policy
+            if not evaluate_snapshots:
+                return False
+            rets = [e.ret for e in evaluate(policy, pool, seeds_eval)]
+            snap = Snapshot(it, policy, float(np.mean(rets)), float(np.std(rets)), steps)
+            result.snapshots.append(snap)
+            if on_snapshot is not None:
+                on_snapshot(snap)
+            return config.stop_return is not None and snap.eval_mean >= config.stop_return
+
+        stop = snapshot(0)
+        bar = tqdm(total=iterations, desc="ARS", unit="it", disable=not progress)
+        try:
+            it = 0
+            while it < iterations and not stop:
+                deltas = rng.standard_normal((config.directions, a, d))
+                seeds = rng.integers(0, 2**31 - 1, size=config.directions)
+                std = stat.std
+                jobs = []
+                for k in range(config.directions):
+                    for sign in (1.0, -1.0):
+                        w = (weights + sign * config.noise * deltas[k]) / std
+                        # same reset seed for a direction's two sides: a fairer comparison of the pair
+                        jobs.append((w, -(w @ stat.mean), int(seeds[k]), 0.0))
+                episodes = pool.run(jobs)
+                rets = np.array([e.ret for e in episodes]).reshape(config.directions, 2)
+                lens = np.array([e.steps for e in episodes]).reshape(config.directions, 2)
+                shifted = rets - config.reward_shift * lens
+                top = np.argsort(-shifted.max(axis=1), kind="stable")[: config.top_directions]
+                sel = shifted[top]
+                sigma = float(sel.std())
+                if sigma > 0:
+                    g = np.tensordot(sel[:, 0] - sel[:, 1], deltas[top], axes=1) / (config.top_directions * sigma)
+                    weights = weights + config.step_size * g
+                for e in episodes:
+                    stat.merge(e.observations[:-1])
+                steps += int(lens.sum())
+                if record:
+                    result.log.extend(episodes)
+                it += 1
+                result.curve.append(
+                    {
+                        "iteration": it,
+                        "mean_return": float(rets.mean()),
+                        "max_return": float(rets.max()),
+                        "env_steps": steps,
+                    }
+                )
+                if it % config.eval_every == 0 or it == iterations:
+                    stop = snapshot(it)
+                else:
+                    result.policy = _policy(weights, stat, r)
+                best = max((s.eval_mean for s in result.snapshots), default=float("nan"))
+                bar.set_postfix(ret=f"{rets.mean():.0f}", best_eval=f"{best:.0f}", steps=f"{steps:,}")
+                bar.update(1)
+        finally:
+            bar.close()
+    result.env_steps = steps
+    result.wall_s = time.perf_counter() - t0
+    return result
+
+
+def _policy(weights: np.ndarray, stat: RunningStat, runner: EpisodeRunner) -> LinearPolicy:
+    return LinearPolicy(
+        weights=weights.copy(),
+        obs_mean=stat.mean.copy(),
+        obs_std=stat.std.copy(),
+        action_low=runner.action_low.copy(),
+        action_high=runner.action_high.copy(),
+    )
+
+
+def config_dict(config: ARSConfig) -> dict:
+    """The config as JSON-ready data."""
+    return asdict(config)
+
+
+def config_from_dict(data: dict) -> ARSConfig:
+    """An ARSConfig from `config_dict`'s output; unknown keys are a DogError."""
+    known = set(ARSConfig.__dataclass_fields__)
+    bad = sorted(set(data) - known)
+    if bad:
+        raise DogError(f"unknown ARS config keys: {', '.join(bad)}")
+    return ARSConfig(**data)

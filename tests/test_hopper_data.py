@@ -1,0 +1,146 @@
+"""The hopper scene's data: ARS trains, its policies round-trip, and `generate --scene hopper` writes
+Minari datasets the project's loader reads. One tiny training run (20 updates) is shared."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+
+import numpy as np
+import pytest
+
+from dog_core.cli import main
+from dog_core.data.ars import ARSConfig, EpisodeRunner, LinearPolicy, train
+from dog_core.data.hopper import LEVELS, load_behaviour, parse_levels, write_episodes
+from dog_core.data.loader import load_offline_dataset
+from dog_core.errors import DogError
+from dog_core.scenes import get_scene
+
+TINY_ITERATIONS = 20
+TINY_STEPS = 1500
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """Train a 20-update ARS policy and write all four levels into a private Minari root."""
+    base = tmp_path_factory.mktemp("hopper")
+    policy_dir = base / "policy"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MINARI_DATASETS_PATH", str(base / "minari"))
+        argv = ["generate", "--scene", "hopper", "--policy-out", str(policy_dir), "--seed", "0"]
+        argv += ["--ars-iterations", str(TINY_ITERATIONS), "--steps", str(TINY_STEPS), "--workers", "1", "--quiet"]
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            rc = main(argv)
+        assert rc == 0
+        yield {"policy_dir": policy_dir, "stdout": out.getvalue(), "root": base / "minari"}
+
+
+def test_scene_names_its_dims():
+    scene = get_scene("hopper")
+    assert scene.state_dim == 11 and scene.layout is None
+    assert scene.dim_index("z") == 0 and scene.dim_index("vx") == 5
+    assert len(scene.action_dims) == 3
+
+
+def test_direct_hopper_step_matches_gymnasium():
+    """The fast MuJoCo path gives gymnasium's Hopper-v5 observations, rewards and terminations exactly."""
+    fast, gym_path = EpisodeRunner("Hopper-v5", 1000), EpisodeRunner("Hopper-v5", 1000, direct=False)
+    assert fast.direct and not gym_path.direct
+    w, b = np.zeros((3, 11)), np.zeros(3)
+    a, c = fast.run(w, b, seed=3, action_noise=0.3), gym_path.run(w, b, seed=3, action_noise=0.3)
+    assert a.steps == c.steps > 50
+    for name in ("observations", "actions", "rewards", "terminations", "truncations"):
+        assert np.array_equal(getattr(a, name), getattr(c, name)), name
+
+
+def test_ars_improves_over_the_zero_policy(tiny):
+    """20 updates lift the evaluated return well above the untrained policy's (~130); with the
+    update's sign flipped the same run falls to ~10, far below the margin."""
+    snaps = json.loads((tiny["policy_dir"] / "training.json").read_text())["snapshots"]
+    first, last = snaps[0], snaps[-1]
+    assert first["iteration"] == 0 and last["iteration"] == TINY_ITERATIONS
+    assert last["eval_mean"] >= first["eval_mean"] + 60
+
+
+def test_ars_result_does_not_depend_on_workers():
+    cfg = dict(iterations=2, directions=4, top_directions=2, eval_every=2, eval_episodes=1, seed=5)
+    one = train(ARSConfig(**cfg, workers=1), progress=False)
+    two = train(ARSConfig(**cfg, workers=2), progress=False)
+    assert np.array_equal(one.policy.weights, two.policy.weights)
+    assert np.array_equal(one.policy.obs_std, two.policy.obs_std)
+
+
+def test_policy_round_trips_through_safetensors_and_json(tiny, tmp_path):
+    policy, meta = LinearPolicy.load(tiny["policy_dir"] / "expert")
+    assert meta["role"] == "expert" and meta["evaluation"]["episodes"] == 10
+    policy.save(tmp_path / "copy", meta)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy.json", "copy.safetensors"]
+    again, meta2 = LinearPolicy.load(tmp_path / "copy")
+    assert meta2 == json.loads(json.dumps(meta))
+    obs = np.random.default_rng(0).normal(size=(64, 11))
+    assert np.array_equal(policy.act(obs), again.act(obs))
+    runner = EpisodeRunner("Hopper-v5", 200)
+    e1, e2 = runner.run(*policy.affine(), seed=1), runner.run(*again.affine(), seed=1)
+    assert np.array_equal(e1.observations, e2.observations)
+    assert (tiny["policy_dir"] / "expert.safetensors").stat().st_size < 10_000
+
+
+def test_generate_writes_datasets_the_loader_reads(tiny, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tiny["root"]))
+    sizes = {}
+    for level in LEVELS:
+        data = load_offline_dataset(f"dog/hopper-{level}-v0")
+        assert data.state_dim == 11 and data.actions[0].shape[1] == 3
+        sizes[level] = data.num_steps
+    assert sizes["medium"] == sizes["expert"] == TINY_STEPS
+    assert sizes["medium-expert"] == 2 * TINY_STEPS
+    behaviour = load_behaviour(tiny["policy_dir"])
+    assert 0 < behaviour.medium_iteration < TINY_ITERATIONS
+    # medium-replay is every training episode before the medium snapshot, replayed bit for bit
+    assert sizes["medium-replay"] == behaviour.training["curve"][behaviour.medium_iteration - 1]["env_steps"]
+    assert "warning" not in tiny["stdout"]
+    import minari
+
+    ep = next(minari.load_dataset("dog/hopper-expert-v0").iterate_episodes())
+    assert ep.rewards.shape == ep.terminations.shape == (len(ep.actions),)
+    assert ep.terminations[-1] or ep.truncations[-1]
+
+
+def test_official_style_hopper_ids_load(minari_root):
+    """A local copy of `mujoco/hopper/medium-v0` (flat 11-dim observations) reads through the same loader."""
+    runner = EpisodeRunner("Hopper-v5", 30)
+    episodes = [runner.run(np.zeros((3, 11)), np.zeros(3), seed=s) for s in (0, 1)]
+    write_episodes("mujoco/hopper/medium-v0", episodes, description="stand-in", algorithm_name="test")
+    data = load_offline_dataset("mujoco/hopper/medium-v0")
+    assert data.num_episodes == 2 and data.state_dim == 11
+
+
+def _error_line(capsys, argv):
+    rc = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.startswith("error: ") and "\n" not in err, err
+    return err
+
+
+def test_bad_input_is_one_line_error(tiny, tmp_path, minari_root, capsys):
+    with pytest.raises(DogError, match="unknown hopper level"):
+        parse_levels("medium,hard")
+    err = _error_line(capsys, ["generate", "--scene", "hopper", "--level", "hard", "--policy", str(tiny["policy_dir"])])
+    assert "unknown hopper level" in err
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    for p in tiny["policy_dir"].iterdir():
+        (bad / p.name).write_bytes(p.read_bytes())
+    (bad / "expert.safetensors").write_bytes(b"\x00garbage, not a safetensors file")
+    base = ["generate", "--scene", "hopper", "--level", "expert", "--steps", "100", "--quiet"]
+    argv = base + ["--policy", str(bad)]
+    assert "expert.safetensors" in _error_line(capsys, argv)
+    (bad / "expert.safetensors").write_bytes((tiny["policy_dir"] / "expert.safetensors").read_bytes())
+    (bad / "medium.json").write_text("{not json")
+    assert "medium.json" in _error_line(capsys, argv)
+    assert "no behaviour policy" in _error_line(capsys, base + ["--policy", str(tmp_path / "none")])
+    assert "--episode-steps" in _error_line(capsys, argv + ["--episode-steps", "10"])
+    assert "for --scene hopper" in _error_line(capsys, ["generate", "--scene", "maze2d-open", "--level", "expert"])
+    assert not list(minari_root.glob("**/*.hdf5"))
