@@ -213,7 +213,7 @@ def run_bench(
     replans: int = 30,
     reference_replans: int = 8,
     scaling_repeats: int = 5,
-    max_steps: int = 250,
+    max_steps: int = 400,  # as evaluate: zero-shot detours need ~180-250 steps
     full_chain: bool = True,
     configs: list[BenchConfig] | None = None,
     progress=print,

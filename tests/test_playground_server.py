@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from viser_client import ViserTestClient
 
+from dog_core.evaluation.scenarios import SCENARIOS
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
 
@@ -87,6 +88,10 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
         assert client.position("/session/agent")[:2] != tuple(session.start[:2])
         client.press("Reset")
         assert client.wait(lambda: session.env_step == 0, 20)
+        # A preset sets the scenario's goal and the guidance scale it is measured with.
+        client.set_gui("Preset", "direction")
+        assert client.wait(lambda: session.spec_text.value == SCENARIOS["direction"].goal, 20)
+        assert client.wait(lambda: client.gui_value("Guidance scale") == SCENARIOS["direction"].scale, 20)
     finally:
         client.close()
     assert client.wait(lambda: len(app.sessions) == 0, 20), "a closed tab's session was never dropped"
