@@ -115,8 +115,7 @@ def _generate_hopper(args: argparse.Namespace) -> int:
         )
     from dog_core.data.hopper import generate as generate_hopper
 
-    for report in generate_hopper(config, behaviour, progress=not args.quiet):
-        print(f"wrote dataset {report.line()}")
+    generate_hopper(config, behaviour, progress=not args.quiet, on_written=lambda r: print(f"wrote dataset {r.line()}"))
     return 0
 
 

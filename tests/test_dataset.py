@@ -121,9 +121,11 @@ def test_interrupted_generate_leaves_no_dataset(minari_root, sig):
         text=True,
         env=env,
     )
-    time.sleep(4.0)  # well into generation
+    first = proc.stderr.read(1)  # tqdm's first bar: imports are done and generation has begun
+    time.sleep(1.0)  # well into generation (on a loaded machine a fixed sleep may land in the imports)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
+    err = first + err
     assert proc.returncode == 130, err
     assert "interrupted" in err
     with pytest.raises(FileNotFoundError):

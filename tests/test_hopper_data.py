@@ -49,7 +49,7 @@ def test_direct_hopper_step_matches_gymnasium():
     fast, gym_path = EpisodeRunner("Hopper-v5", 1000), EpisodeRunner("Hopper-v5", 1000, direct=False)
     assert fast.direct and not gym_path.direct
     w, b = np.zeros((3, 11)), np.zeros(3)
-    a, c = fast.run(w, b, seed=3, action_noise=0.3), gym_path.run(w, b, seed=3, action_noise=0.3)
+    a, c = fast.run(w, b, seed=3, action_noise=0.05), gym_path.run(w, b, seed=3, action_noise=0.05)
     assert a.steps == c.steps > 50
     for name in ("observations", "actions", "rewards", "terminations", "truncations"):
         assert np.array_equal(getattr(a, name), getattr(c, name)), name

@@ -196,61 +196,66 @@ class EpisodeRunner:
     def run(self, w: np.ndarray, b: np.ndarray, seed: int, action_noise: float = 0.0) -> Episode:
         """One episode of a = clip(w @ obs + b [+ N(0, action_noise)]) from reset seed `seed`."""
         obs0, _ = self.env.reset(seed=int(seed))
-        noise_rng = np.random.default_rng([int(seed), 7]) if action_noise > 0 else None
-        step = self._direct_step if self.direct else self._gym_step
         t_max = self.max_episode_steps
+        noise = None
+        if action_noise > 0:
+            noise = np.random.default_rng([int(seed), 7]).normal(0.0, action_noise, size=(t_max, self.act_dim))
         obs = np.empty((t_max + 1, self.obs_dim))
         act = np.empty((t_max, self.act_dim), dtype=self.action_dtype)
         rew = np.empty(t_max)
-        term = np.zeros(t_max, dtype=bool)
-        trunc = np.zeros(t_max, dtype=bool)
         obs[0] = obs0
-        o = obs[0]
+        loop = self._loop_direct if self.direct else self._loop_gym
+        t, terminated = loop(w, b, noise, obs, act, rew)
+        term = np.zeros(t, dtype=bool)
+        trunc = np.zeros(t, dtype=bool)
+        (term if terminated else trunc)[-1] = True
+        return Episode(obs[: t + 1].copy(), act[:t].copy(), rew[:t].copy(), term, trunc, int(seed))
+
+    def _loop_gym(self, w, b, noise, obs, act, rew) -> tuple[int, bool]:
+        step = self.env.unwrapped.step
         lo, hi = self.action_low, self.action_high
-        t = 0
-        while t < t_max:
-            a = w @ o + b
-            if noise_rng is not None:
-                a += noise_rng.normal(0.0, action_noise, size=a.shape)
-            a = np.clip(a, lo, hi).astype(self.action_dtype)
+        for t in range(len(act)):
+            a = w @ obs[t] + b
+            if noise is not None:
+                a += noise[t]
+            np.clip(a, lo, hi, out=a)
             act[t] = a
-            o, r, done = step(a)
+            o, r, terminated, _, _ = step(act[t])
             obs[t + 1] = o
             rew[t] = r
-            t += 1
-            if done:
-                term[t - 1] = True
-                break
-        if not term[t - 1]:
-            trunc[t - 1] = True
-        return Episode(
-            obs[: t + 1].copy(), act[:t].copy(), rew[:t].copy(), term[:t].copy(), trunc[:t].copy(), int(seed)
-        )
+            if terminated:
+                return t + 1, True
+        return len(act), False
 
-    def _gym_step(self, a: np.ndarray) -> tuple[np.ndarray, float, bool]:
-        o, r, terminated, _, _ = self.env.unwrapped.step(a)
-        return o, float(r), bool(terminated)
-
-    def _direct_step(self, a: np.ndarray) -> tuple[np.ndarray, float, bool]:
+    def _loop_direct(self, w, b, noise, obs, act, rew) -> tuple[int, bool]:
+        """HopperEnv.step's arithmetic, in the same order, so the floats come out the same."""
         import mujoco
 
         u = self.env.unwrapped
         model, data = u.model, u.data
-        qpos, qvel = data.qpos, data.qvel
-        x0 = qpos[0]
-        data.ctrl[:] = a
-        mujoco.mj_step(model, data, nstep=u.frame_skip)
-        o = np.concatenate((qpos[1:], np.clip(qvel, -10.0, 10.0)))
-        z, angle = qpos[1], qpos[2]
-        healthy = (
-            0.7 < z
-            and -0.2 < angle < 0.2
-            and bool(np.all(np.abs(qpos[2:]) < 100.0))
-            and bool(np.all(np.abs(qvel) < 100.0))
-        )
-        x_velocity = (qpos[0] - x0) / u.dt
-        reward = x_velocity + float(healthy) * 1.0 - 1e-3 * np.sum(np.square(a))
-        return o, float(reward), not healthy
+        qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
+        nstep, dt, mj_step = u.frame_skip, u.dt, mujoco.mj_step
+        lo, hi = self.action_low, self.action_high
+        for t in range(len(act)):
+            a = w @ obs[t] + b
+            if noise is not None:
+                a += noise[t]
+            np.clip(a, lo, hi, out=a)
+            at = act[t]
+            at[:] = a
+            x0 = qpos[0]
+            ctrl[:] = at
+            mj_step(model, data, nstep)
+            row = obs[t + 1]
+            row[:5] = qpos[1:]
+            np.clip(qvel, -10.0, 10.0, out=row[5:])
+            healthy = (
+                0.7 < qpos[1] and -0.2 < qpos[2] < 0.2 and np.abs(qpos[2:]).max() < 100.0 and np.abs(qvel).max() < 100.0
+            )
+            rew[t] = (qpos[0] - x0) / dt + (1.0 if healthy else 0.0) - 1e-3 * np.sum(np.square(at))
+            if not healthy:
+                return t + 1, True
+        return len(act), False
 
 
 def _is_default_hopper_v5(u) -> bool:
@@ -349,7 +354,7 @@ class ARSConfig:
     N 8, b 4, alive bonus shifted out of the training reward)."""
 
     env_id: str = "Hopper-v5"
-    iterations: int = 500
+    iterations: int = 300
     """Policy updates."""
     directions: int = 8
     """N: random directions per update (2N episodes)."""
@@ -505,8 +510,10 @@ def train(
                     stop = snapshot(it)
                 else:
                     result.policy = _policy(weights, stat, r)
-                best = max((s.eval_mean for s in result.snapshots), default=float("nan"))
-                bar.set_postfix(ret=f"{rets.mean():.0f}", best_eval=f"{best:.0f}", steps=f"{steps:,}")
+                post = {"ret": f"{rets.mean():.0f}", "steps": f"{steps:,}"}
+                if result.snapshots:
+                    post["best_eval"] = f"{result.best.eval_mean:.0f}"
+                bar.set_postfix(post)
                 bar.update(1)
         finally:
             bar.close()

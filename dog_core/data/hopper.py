@@ -4,8 +4,8 @@ D4RL trained one behaviour policy and recorded four datasets from it; the offici
 downloaded here, so this module does the same with ARS (`dog_core.data.ars`) on Hopper-v5:
 
 - `expert`: episodes of the best evaluated ARS snapshot.
-- `medium`: episodes of the first snapshot whose evaluation reached a third of the expert's return
-  (D4RL: a policy "trained to about 1/3 of the expert's performance").
+- `medium`: episodes of the snapshot (evaluated every 10 updates, before the expert's) whose return
+  is closest to a third of the expert's (D4RL: a policy trained to about 1/3 of the expert's).
 - `medium-replay`: every training episode (all 2N perturbed rollouts of each update) until that
   snapshot, i.e. what training saw until it reached medium (D4RL: the replay buffer up to then).
   It is re-recorded by replaying the training run's first updates from its seed: the run is
@@ -27,6 +27,7 @@ import json
 import shutil
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -113,15 +114,23 @@ def train_behaviour(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise DogError(f"cannot create policy dir {out}: {e.strerror}") from None
-    result = train(config, progress=progress)
+
+    def log(s) -> None:
+        if progress:
+            tqdm.write(
+                f"  ARS iteration {s.iteration}: eval return {s.eval_mean:.0f} +- {s.eval_std:.0f} ({s.env_steps:,} steps)"
+            )
+
+    result = train(config, progress=progress, on_snapshot=log)
     snaps = sorted(result.snapshots, key=lambda s: s.iteration)
     best = result.best
     seeds = _final_eval_seeds(config.seed, eval_episodes)
     with RolloutPool(config.env_id, config.max_episode_steps, config.workers) as pool:
         expert_eval = _summary(evaluate(best.policy, pool, seeds))
         target = MEDIUM_FRACTION * expert_eval["return_mean"]
-        # the first trained snapshot to reach the target (the untrained policy never counts)
-        medium = next(s for s in snaps if (s.iteration > 0 and s.eval_mean >= target) or s is best)
+        # the trained snapshot before the expert whose return is closest to the target
+        candidates = [s for s in snaps if 0 < s.iteration <= best.iteration] or [best]
+        medium = min(candidates, key=lambda s: (abs(s.eval_mean - target), s.iteration))
         medium_eval = _summary(evaluate(medium.policy, pool, seeds))
     common = {"env_id": config.env_id, "seed": config.seed, "algorithm": "ARS V2-t (linear policy)"}
     expert_meta = {**common, "role": "expert", "iteration": best.iteration, "train_env_steps": best.env_steps}
@@ -342,7 +351,12 @@ class DatasetReport:
         return text + "".join(f"; {n}" for n in self.notes)
 
 
-def generate(config: HopperGenerateConfig, behaviour: Behaviour, progress: bool = True) -> list[DatasetReport]:
+def generate(
+    config: HopperGenerateConfig,
+    behaviour: Behaviour,
+    progress: bool = True,
+    on_written: Callable[[DatasetReport], None] | None = None,
+) -> list[DatasetReport]:
     """Record and write the datasets `config.levels` asks for; checks every id is free first."""
     from dog_core.data.generate import check_dataset_id_free
 
@@ -408,4 +422,6 @@ def generate(config: HopperGenerateConfig, behaviour: Behaviour, progress: bool 
                     notes=notes,
                 )
             )
+            if on_written is not None:
+                on_written(reports[-1])
     return reports
