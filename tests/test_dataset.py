@@ -118,6 +118,7 @@ def test_interrupted_generate_leaves_no_dataset(minari_root, sig):
         [sys.executable, "-m", "dog_core", "generate", "--steps", "50000000", "--dataset-id", "test/big-v0"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        preexec_fn=_default_sigint,  # SIGINT as in a terminal, even when the suite runs as a background job
         text=True,
         env=env,
     )
@@ -188,3 +189,9 @@ def test_dict_observation_pointmaze_dataset_loads_in_our_frame(minari_root):
     np.testing.assert_allclose(states[:, :2], np.array(cells, dtype=np.float32), atol=1e-6)
     np.testing.assert_allclose(states[:, 2:], [[0.0, 1.0]] * 5)  # +x there is +y (column) here
     np.testing.assert_allclose(pointmaze_to_dog_frame(observation, maze_map), states)
+
+
+def _default_sigint() -> None:
+    """A background job's children start with SIGINT ignored (and then Python never raises
+    KeyboardInterrupt): restore the default so the child sees Ctrl-C as a user's terminal sends it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

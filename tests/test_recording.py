@@ -164,6 +164,7 @@ def test_interrupted_evaluate_leaves_a_readable_recording(tmp_path, sig):
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        preexec_fn=_default_sigint,  # SIGINT as in a terminal, even when the suite runs as a background job
         text=True,
     )
     try:
@@ -189,3 +190,9 @@ def test_interrupted_evaluate_leaves_a_readable_recording(tmp_path, sig):
     n1 = rows["/world/unintentional/guided/ep_001/agent"]
     assert n0 >= 50 and abs(n1 - n0) <= 1  # the interrupt may land between the two episodes' logs of a step
     assert abs(rows["/speed/unintentional/guided/ep_000"] - n0) <= 1 and static["/world/walls"]
+
+
+def _default_sigint() -> None:
+    """A background job's children start with SIGINT ignored (and then Python never raises
+    KeyboardInterrupt): restore the default so the child sees Ctrl-C as a user's terminal sends it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -57,8 +57,11 @@ def test_executor_loss_falls(small_dataset, tmp_path):
     assert np.mean(result.losses[-30:]) < 0.7 * np.mean(result.losses[:30])
     executor = load_executor(tmp_path)
     s = torch.tensor([[3.0, 3.0, 0.0, 0.0]])
-    a = executor.act(s, torch.tensor([[3.05, 3.0, 2.0, 0.0]]))
-    assert a.shape == (1, 2) and a[0, 0] > 0.3  # push towards +x for a waypoint ahead in +x
+    # Waypoints ahead in +x and behind in -x, within what the data moves in 2 steps: pushes that way.
+    ahead = executor.act(s, torch.tensor([[3.01, 3.0, 0.5, 0.0]]))
+    behind = executor.act(s, torch.tensor([[2.99, 3.0, -0.5, 0.0]]))
+    assert ahead.shape == (1, 2) and ahead[0, 0] > 0.05 and ahead[0, 0] > behind[0, 0] + 0.1, (ahead, behind)
+    assert executor.reach is not None and (executor.reach > 0).all()  # stored by training
 
 
 def test_resumed_training_equals_uninterrupted(small_dataset, tmp_path):
