@@ -190,9 +190,7 @@ def write_minari_dataset(
     algorithm_name: str,
 ) -> None:
     """Write episodes as a Minari dataset; on any failure or Ctrl-C, remove what was written."""
-    import minari
     from minari.data_collector import EpisodeBuffer
-    from minari.storage.datasets_root_dir import get_dataset_path
 
     check_dataset_id_free(dataset_id)
     buffers = []
@@ -212,19 +210,29 @@ def write_minari_dataset(
         )
     env = scene.make_env()
     env.spec = _env_spec(scene)
+    create_dataset_or_nothing(
+        dataset_id,
+        buffers,
+        env=env,
+        eval_env=env.spec,
+        algorithm_name=algorithm_name,
+        code_permalink="dog_core/data/generate.py",
+        description=description,
+    )
+
+
+def create_dataset_or_nothing(dataset_id: str, buffers: list, **minari_kwargs) -> None:
+    """`minari.create_dataset_from_buffers`, with the project as author; on any failure or Ctrl-C
+    the half-written dataset is removed, and a disk error becomes a one-line DogError."""
+    import minari
+    from minari.storage.datasets_root_dir import get_dataset_path
+
     path = get_dataset_path(dataset_id)
     try:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*author_email.*", category=UserWarning)
             minari.create_dataset_from_buffers(
-                dataset_id=dataset_id,
-                buffer=buffers,
-                env=env,
-                eval_env=env.spec,
-                algorithm_name=algorithm_name,
-                author="DOG Playground",
-                code_permalink="dog_core/data/generate.py",
-                description=description,
+                dataset_id=dataset_id, buffer=buffers, author="DOG Playground", **minari_kwargs
             )
     except BaseException as e:
         shutil.rmtree(path, ignore_errors=True)

@@ -24,9 +24,7 @@ datasets are usable for offline RL too. The behaviour policy files (safetensors 
 from __future__ import annotations
 
 import json
-import shutil
 import time
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -255,11 +253,9 @@ def replay_training(behaviour: Behaviour, workers: int, progress: bool = True) -
 def write_episodes(dataset_id: str, episodes: list[Episode], description: str, algorithm_name: str) -> None:
     """Write episodes (with the env's rewards, terminations and truncations) as a Minari dataset of
     Hopper-v5; on any failure or Ctrl-C, remove what was written."""
-    import minari
     from minari.data_collector import EpisodeBuffer
-    from minari.storage.datasets_root_dir import get_dataset_path
 
-    from dog_core.data.generate import check_dataset_id_free
+    from dog_core.data.generate import check_dataset_id_free, create_dataset_or_nothing
 
     check_dataset_id_free(dataset_id)
     if not episodes:
@@ -276,27 +272,17 @@ def write_episodes(dataset_id: str, episodes: list[Episode], description: str, a
         )
         for k, ep in enumerate(episodes)
     ]
-    path = get_dataset_path(dataset_id)
-    try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=".*author_email.*", category=UserWarning)
-            minari.create_dataset_from_buffers(
-                dataset_id=dataset_id,
-                buffer=buffers,
-                env=ENV_ID,
-                eval_env=ENV_ID,
-                algorithm_name=algorithm_name,
-                author="DOG Playground",
-                code_permalink="dog_core/data/hopper.py",
-                description=description,
-                ref_min_score=D4RL_REF_MIN_SCORE,
-                ref_max_score=D4RL_REF_MAX_SCORE,
-            )
-    except BaseException as e:
-        shutil.rmtree(path, ignore_errors=True)
-        if isinstance(e, OSError):
-            raise DogError(f"could not write dataset {dataset_id!r} at {path}: {e}") from None
-        raise
+    create_dataset_or_nothing(
+        dataset_id,
+        buffers,
+        env=ENV_ID,
+        eval_env=ENV_ID,
+        algorithm_name=algorithm_name,
+        code_permalink="dog_core/data/hopper.py",
+        description=description,
+        ref_min_score=D4RL_REF_MIN_SCORE,
+        ref_max_score=D4RL_REF_MAX_SCORE,
+    )
 
 
 @dataclass(frozen=True)
