@@ -124,14 +124,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     from dog_core.data.loader import load_offline_dataset
     from dog_core.scenes import get_scene
-    from dog_core.training.train import ExecutorTrainConfig, PlannerTrainConfig, train_executor, train_planner
+    from dog_core.training.train import scene_defaults, train_executor, train_planner
 
-    if args.planner_only and args.executor_only:
-        raise DogError("--planner-only and --executor-only exclude each other")
+    if args.planner_only + args.executor_only + args.baseline > 1:
+        raise DogError("--planner-only, --executor-only and --baseline exclude each other")
     scene = get_scene(args.scene)
     dataset_id = args.dataset_id or scene.default_dataset_id
     common = {k: v for k, v in (("seed", args.seed), ("threads", args.threads)) if v is not None}
-    planner_cfg, executor_cfg = PlannerTrainConfig(), ExecutorTrainConfig()
+    planner_cfg, executor_cfg = scene_defaults(scene)
     p_loop = {**common, **({"steps": args.planner_steps} if args.planner_steps is not None else {})}
     e_loop = {**common, **({"steps": args.executor_steps} if args.executor_steps is not None else {})}
     planner_cfg = replace(planner_cfg, loop=replace(planner_cfg.loop, **p_loop))
@@ -139,6 +139,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
     dataset = load_offline_dataset(dataset_id)
     print(f"dataset {dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}")
     jobs = [("planner", train_planner, planner_cfg), ("executor", train_executor, executor_cfg)]
+    if args.baseline:
+        from dog_core.training.train import BCTrainConfig, train_bc
+
+        bc_cfg = BCTrainConfig()
+        jobs = [("bc", train_bc, replace(bc_cfg, loop=replace(bc_cfg.loop, **e_loop)))]
     for name, train, cfg in jobs:
         if (name == "planner" and args.executor_only) or (name == "executor" and args.planner_only):
             continue
@@ -225,9 +230,13 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from dog_core.shapes import parse_shape
 
     scene = get_scene(args.scene)
+    if scene.name == "hopper":
+        return _cmd_evaluate_hopper(args, scene)
     if scene.layout is None:
-        raise DogError(f"scene {scene.name!r} has no maze scenarios")
+        raise DogError(f"scene {scene.name!r} has no scenarios")
     layout = get_layout(scene.layout)
+    args.max_steps = 400 if args.max_steps is None else args.max_steps
+    args.replan_every = 12 if args.replan_every is None else args.replan_every
     start = tuple(args.start) if args.start else PAPER_START
     if args.goal is not None or args.obstacle:
         for spec in args.obstacle:
@@ -288,6 +297,160 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
             plot_results([r for r in results if r.method == methods[0]], layout, args.plot)
     except OSError as e:
         raise DogError(f"cannot write results: {e}") from None
+    return 0
+
+
+def _load_models(args: argparse.Namespace, scene):
+    from dog_core.models.executor import load_executor
+    from dog_core.planning.planner import DiffusionPlanner
+
+    directory, hint = _checkpoint(args, scene)
+    return directory, DiffusionPlanner.load(directory, hint=hint), load_executor(directory, hint=hint)
+
+
+def _write_json(path: str | None, report: dict) -> None:
+    import json
+
+    if not path:
+        return
+    try:
+        with open(path, "w") as f:
+            json.dump(report, f, indent=2)
+    except OSError as e:
+        raise DogError(f"cannot write {path}: {e.strerror}") from None
+
+
+def _hopper_settings(args: argparse.Namespace):
+    from dog_core.planning.agent import AgentConfig
+    from dog_core.planning.guided import SamplerSettings
+
+    settings = SamplerSettings(samples=args.samples, method=args.sample_method, steps=args.steps, grad_norm=args.grad_norm)
+    agent_cfg = AgentConfig(
+        replan_every=4 if args.replan_every is None else args.replan_every,
+        max_steps=1000 if args.max_steps is None else args.max_steps,
+        path_velocity=0.0 if args.path_velocity is None else args.path_velocity,
+    )
+    return settings, agent_cfg
+
+
+def _cmd_evaluate_hopper(args: argparse.Namespace, scene) -> int:
+    """The hopper's speed and height scenarios: distributions as JSON and a PNG."""
+    from dataclasses import replace
+
+    from dog_core.evaluation.hopper import HopperScenario, evaluate_hopper_scenario, get_hopper_scenarios, plot_hopper
+    from dog_core.goals import parse_goal
+
+    if args.obstacle or args.start:
+        raise DogError("the hopper scene takes no --obstacle or --start (every episode starts standing)")
+    if (args.method or ["guided"]) != ["guided"]:
+        raise DogError("the hopper scene runs only --method guided")
+    if args.record or args.trajectories:
+        raise DogError("--record and --trajectories are maze-only for now; the hopper writes --json and --plot")
+    if args.goal is not None:
+        scenarios = [HopperScenario("custom", args.goal, 0.1, "a custom goal")]
+    else:
+        scenarios = get_hopper_scenarios("all" if args.scenario == "all" else args.scenario)
+    for sc in scenarios:
+        parse_goal(sc.goal, scene.state_dims)
+    directory, planner, executor = _load_models(args, scene)
+    settings, agent_cfg = _hopper_settings(args)
+    env = scene.make_env()
+    results, report = [], {}
+    for sc in scenarios:
+        scaled = replace(settings, scale=sc.scale if args.scale is None else args.scale)
+        t0 = time.perf_counter()
+        res = evaluate_hopper_scenario(planner, executor, env, sc, args.episodes, scaled, agent_cfg, seed=args.seed)
+        m = res.metrics
+        m["seconds"] = time.perf_counter() - t0
+        results.append(res)
+        report[sc.name] = m
+        print(
+            f"{sc.name:9s} speed {m['speed_mean']:.2f} +- {m['speed_std']:.2f} m/s  height {m['height_mean']:.3f} "
+            f"+- {m['height_std']:.3f} m  return {m['normalized_return_mean']:.1f}  falls {100 * m['fall_rate']:.0f}%  "
+            f"plan p50 {m['plan_latency_ms_p50']:.0f} ms  ({m['seconds']:.0f} s)",
+            flush=True,
+        )
+    _write_json(
+        args.json,
+        {
+            "scene": scene.name,
+            "checkpoint": str(directory),
+            "settings": settings.__dict__,
+            "agent": agent_cfg.__dict__,
+            "seed": args.seed,
+            "scenarios": report,
+        },
+    )
+    if args.plot:
+        try:
+            plot_hopper(results, args.plot)
+        except OSError as e:
+            raise DogError(f"cannot write {args.plot}: {e.strerror}") from None
+    return 0
+
+
+def _cmd_rewards(args: argparse.Namespace) -> int:
+    """The reward table: DOG guided towards speed vs BC vs the dataset, per hopper level."""
+    from dataclasses import replace
+
+    from dog_core.data.hopper import dataset_id_for
+    from dog_core.data.loader import load_offline_dataset
+    from dog_core.evaluation.hopper import (
+        FASTER,
+        LEVEL_CHECKPOINTS,
+        LEVELS,
+        PAPER_SCORES,
+        evaluate_hopper_scenario,
+        normalized_return,
+        run_policy,
+        summarize,
+    )
+    from dog_core.models.bc import load_bc
+    from dog_core.models.executor import load_executor
+    from dog_core.planning.planner import DiffusionPlanner
+    from dog_core.scenes import ASSETS, get_scene
+
+    scene = get_scene("hopper")
+    levels = [lv.strip() for lv in args.levels.split(",") if lv.strip()]
+    for lv in levels:
+        if lv not in LEVELS:
+            raise DogError(f"unknown level {lv!r}; known: {', '.join(LEVELS)}")
+    settings, agent_cfg = _hopper_settings(args)
+    settings = replace(settings, scale=FASTER.scale if args.scale is None else args.scale)
+    env = scene.make_env()
+    report, lines = {}, []
+    for lv in levels:
+        directory = ASSETS / "checkpoints" / LEVEL_CHECKPOINTS[lv]
+        hint = f"python -m dog_core train --scene hopper --dataset-id {dataset_id_for(lv)} --out {directory} [--baseline]"
+        dataset = load_offline_dataset(dataset_id_for(lv))
+        if dataset.returns is None:
+            raise DogError(f"dataset {dataset.dataset_id!r} records no rewards")
+        data_score = float(normalized_return(dataset.returns).mean())
+        t0 = time.perf_counter()
+        planner, executor = DiffusionPlanner.load(directory, hint=hint), load_executor(directory, hint=hint)
+        dog = evaluate_hopper_scenario(planner, executor, env, FASTER, args.episodes, settings, agent_cfg, args.seed)
+        bc = summarize(run_policy(load_bc(directory, hint=hint), env, args.episodes, args.seed, agent_cfg.max_steps))
+        row = {
+            "dataset_id": dataset.dataset_id,
+            "dataset_normalized_return": data_score,
+            "bc": bc,
+            "dog": dog.metrics,
+            "paper": {"bc": PAPER_SCORES[lv][0], "dog": PAPER_SCORES[lv][1]},
+            "seconds": time.perf_counter() - t0,
+        }
+        report[lv] = row
+        line = (
+            f"{lv:14s} dataset {data_score:6.1f}  BC {bc['normalized_return_mean']:6.1f} +- {bc['normalized_return_std']:4.1f} "
+            f"(falls {100 * bc['fall_rate']:3.0f}%)  DOG {dog.metrics['normalized_return_mean']:6.1f} +- "
+            f"{dog.metrics['normalized_return_std']:4.1f} (falls {100 * dog.metrics['fall_rate']:3.0f}%)  "
+            f"paper BC {PAPER_SCORES[lv][0]:.1f} DOG {PAPER_SCORES[lv][1]:.1f}  ({row['seconds']:.0f} s)"
+        )
+        lines.append(line)
+        print(line, flush=True)
+    _write_json(
+        args.json,
+        {"episodes": args.episodes, "settings": settings.__dict__, "agent": agent_cfg.__dict__, "seed": args.seed, "levels": report},
+    )
     return 0
 
 
@@ -417,6 +580,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", required=True, help="checkpoint directory (resumes if it holds a run)")
     tr.add_argument("--planner-only", action="store_true")
     tr.add_argument("--executor-only", action="store_true")
+    tr.add_argument(
+        "--baseline", action="store_true", help="train only the behaviour-cloning baseline (bc.*; --executor-steps sets its steps)"
+    )
     tr.add_argument("--planner-steps", type=int, default=None, help="override the planner's training steps")
     tr.add_argument("--executor-steps", type=int, default=None, help="override the executor's training steps")
     tr.add_argument("--seed", type=int, default=None)
@@ -440,14 +606,14 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--out", required=True, help="output .npz")
     sa.set_defaults(func=_cmd_sample)
 
-    ev = sub.add_parser("evaluate", help="run the paper's maze scenarios as closed-loop episodes")
+    ev = sub.add_parser("evaluate", help="run the paper's maze or hopper scenarios as closed-loop episodes")
     ev.add_argument("--scene", default=DEFAULT_SCENE)
     ev.add_argument("--scenario", default="all", help="a scenario name or 'all'")
     ev.add_argument("--episodes", type=int, default=100)
     ev.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"), default=None)
     ev.add_argument("--goal", default=None, help="a custom goal spec (runs one 'custom' scenario)")
     ev.add_argument("--obstacle", action="append", default=[], help="a solid obstacle spec (repeatable)")
-    ev.add_argument("--max-steps", type=int, default=400)
+    ev.add_argument("--max-steps", type=int, default=None, help="env steps per episode (default: maze 400, hopper 1000)")
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument(
         "--method",
@@ -463,7 +629,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--scale", type=float, default=None, help="guidance scale for every scenario (default: each its own)"
     )
     ev.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
-    ev.add_argument("--replan-every", type=int, default=12)
+    ev.add_argument("--replan-every", type=int, default=None, help="env steps between replans (default: maze 12, hopper 4)")
     ev.add_argument(
         "--path-velocity",
         type=float,
@@ -477,6 +643,21 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--plot", default=None)
     ev.add_argument("--record", default=None, metavar="OUT.rrd", help="log every episode to a rerun recording")
     ev.set_defaults(func=_cmd_evaluate)
+
+    rw = sub.add_parser("rewards", help="hopper reward table: DOG towards speed vs BC vs the dataset, per level")
+    rw.add_argument("--levels", default="medium,medium-replay,medium-expert", help="comma-separated hopper levels")
+    rw.add_argument("--episodes", type=int, default=10)
+    rw.add_argument("--max-steps", type=int, default=None, help="env steps per episode (default 1000, D4RL's)")
+    rw.add_argument("--seed", type=int, default=0)
+    rw.add_argument("--samples", type=int, default=8)
+    rw.add_argument("--sample-method", choices=("ddpm", "ddim"), default="ddim")
+    rw.add_argument("--steps", type=int, default=10)
+    rw.add_argument("--scale", type=float, default=None, help="guidance scale towards speed (default: faster's)")
+    rw.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
+    rw.add_argument("--replan-every", type=int, default=None)
+    rw.add_argument("--path-velocity", type=float, default=None)
+    rw.add_argument("--json", default=None)
+    rw.set_defaults(func=_cmd_rewards)
 
     be = sub.add_parser("bench", help="replan latency and success: the paper-faithful sampler vs the fast ones")
     be.add_argument("--scene", default=DEFAULT_SCENE)

@@ -309,3 +309,84 @@ class RerunRecorder:
     def active(self) -> bool:
         """Still writing: not closed and no disk error so far."""
         return self.failed is None and not self._closed
+
+
+class HopperRecorder(RerunRecorder):
+    """The hopper's recordings: the body as capsule segments every step, the chosen plan as ghost
+    poses and every plan's torso path at each replan, speed and height as plots.
+
+    The observation has no forward position, so each episode's x is integrated from its vx
+    (exact up to the trapezoid rule: the env's vx is the torso's own, clipped only beyond 10 m/s).
+    """
+
+    def __init__(self, path: str | Path, *, scene: str, checkpoint: str, model: mujoco.MjModel, dt: float, **kw) -> None:
+        from dog_core.envs.hopper_pose import HopperPoser
+
+        self.dt = float(dt)
+        self.poser = HopperPoser(model)
+        self._x: dict[str, tuple[float, float]] = {}  # episode -> (x, last vx)
+        super().__init__(path, scene=scene, checkpoint=checkpoint, model=model, bounds=(-2.0, -1.0, 60.0, 1.0), **kw)
+        rr = _rr()
+        self.rec.log(
+            "world/floor",
+            rr.Boxes3D(centers=[(29.0, 0.0, -0.01)], half_sizes=[(31.0, 1.0, 0.01)], colors=[(60, 80, 100)], fill_mode="solid"),
+            static=True,
+        )
+
+    def _at(self, step: int) -> None:
+        self.rec.set_time("step", sequence=int(step))
+        self.rec.set_time("sim_time", duration=float(step) * self.dt)
+
+    def new_trail(self, episode: str) -> None:
+        super().new_trail(episode)
+        with self._lock:
+            self._x.pop(episode, None)
+
+    def _advance_x(self, episode: str, vx: float) -> float:
+        x, last = self._x.get(episode, (0.0, None))
+        if last is not None:
+            x += 0.5 * (vx + last) * self.dt
+        self._x[episode] = (x, vx)
+        return x
+
+    def log_step(self, episode, step, state, action, energies=None) -> None:
+        if not self.active:
+            return
+        rr = _rr()
+        state = np.asarray(state, np.float64)
+        with self._lock:
+            x = self._advance_x(episode, float(state[5]))
+            segs = self.poser.segments(x, state)
+            self._at(step)
+            self.rec.log(f"world/{episode}/body", rr.LineStrips3D(list(segs), radii=self.poser.radii, colors=[(204, 153, 102)]))
+            self.rec.log(f"speed/{episode}", rr.Scalars(float(state[5])))
+            self.rec.log(f"height/{episode}", rr.Scalars(float(state[0])))
+            if action is not None:
+                self.rec.log(f"action/{episode}", rr.Scalars(np.asarray(action, np.float64)))
+            for name, value in (energies or {}).items():
+                self.rec.log(f"energy/{episode}/{name.replace('#', '_')}", rr.Scalars(float(value)))
+
+    def end_episode(self, episode: str, step: int) -> None:
+        pass  # no trail: the body is logged every step
+
+    def log_replan(self, episode, step, plans, energy, chosen, goal_spec, settings, latency_ms) -> None:
+        if not self.active:
+            return
+        rr = _rr()
+        with self._lock:
+            x0 = self._x.get(episode, (0.0, None))[0]
+            vx = plans[..., 5].astype(np.float64)
+            x = x0 + np.concatenate([np.zeros((len(plans), 1)), np.cumsum(0.5 * (vx[:, 1:] + vx[:, :-1]) * self.dt, axis=1)], axis=1)
+            torso = np.stack([x, np.zeros_like(x), plans[..., 0]], axis=-1).astype(np.float32)
+            ghosts = self.poser.plan_segments(x0, plans[chosen], self.dt)
+            self._at(step)
+            self.rec.log(f"world/{episode}/plans", rr.LineStrips3D(list(torso), radii=0.004, colors=energy_colors(energy)))
+            self.rec.log(
+                f"world/{episode}/ghosts",
+                rr.LineStrips3D(list(ghosts.reshape(-1, 2, 3)), radii=0.01, colors=[(255, 255, 255, 90)]),
+            )
+            self.rec.log(f"planning/{episode}/latency_ms", rr.Scalars(float(latency_ms)))
+            self.rec.log(
+                f"planning/{episode}/replan",
+                rr.TextLog(f"goal: {goal_spec or '(none)'} | {settings} | {latency_ms:.0f} ms", level="DEBUG"),
+            )

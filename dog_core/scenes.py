@@ -32,6 +32,18 @@ class Scene:
     default_dataset_id: str
     make_env: Callable[..., gym.Env]
     layout: str | None = None
+    dt: float = 0.01
+    """Seconds per env step (MuJoCo timestep x frame skip)."""
+    plan_horizon: int = 64
+    """The planner's default H for this scene (states per plan)."""
+    plan_stride: int = 2
+    """The planner's default k (env steps per plan step)."""
+    executor_max_delta: int = 2
+    """The executor's default T_a."""
+    kinematic_positions: tuple[str, ...] | None = None
+    """Position dims whose (q, vq) pair feeds the planner's kinematic residuals; None: every pair."""
+    train_steps: tuple[int, int] = (12_000, 20_000)
+    """Default training steps of (planner, executor), sized for the time budget on 2 CPU cores."""
 
     @property
     def state_dim(self) -> int:
@@ -85,7 +97,17 @@ HOPPER = Scene(
     default_dataset_id="dog/hopper-medium-expert-v0",
     make_env=_make_hopper,
     layout=None,
+    dt=0.008,
+    plan_horizon=32,
+    plan_stride=1,
+    executor_max_delta=1,
+    kinematic_positions=("z", "pitch", "thigh", "leg"),
+    train_steps=(10_000, 10_000),
 )
+"""Locomotion plans look 32 env steps (0.26 s, about one hop) ahead at every env step and the
+executor is inverse dynamics (T_a = 1). The foot's pair is left out of the kinematic residuals:
+its velocity often hits the env's +-10 clip, so the data break p' - p = mean v dt there (residual
+std 0.022 against 0.0001 for the other joints)."""
 
 SCENES: dict[str, Scene] = {s.name: s for s in (_maze_scene(name) for name in LAYOUT_TEXTS)}
 SCENES[HOPPER.name] = HOPPER

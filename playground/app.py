@@ -45,6 +45,11 @@ class Playground:
         scene = get_scene(config.scene)
         directory = config.checkpoint or scene.checkpoint_dir
         hint = TRAIN_HINT.format(scene=scene.name, dataset=scene.default_dataset_id, out=directory)
+        self.sessions: dict[int, object] = {}
+        self._stopped = False
+        if scene.layout is None:
+            self._init_hopper(config, scene, directory, hint)
+            return
         layout = get_layout(scene.layout)
         planner = DiffusionPlanner.load(directory, hint=hint)
         model = PointMazeEnv(layout).model
@@ -77,9 +82,45 @@ class Playground:
             recorder=recorder,
         )
         self.server = viser.ViserServer(host=config.host, port=config.port, label="DOG Playground")
-        self.sessions: dict[int, Session] = {}
-        self._stopped = False
+        self._session_type = Session
         self._draw_world(layout)
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+
+    def _init_hopper(self, config: PlaygroundConfig, scene, directory, hint: str) -> None:
+        """The hopper scene: the robot and its ghost poses (playground/hopper_session.py)."""
+        from dog_core.recording import HopperRecorder
+        from playground.hopper_session import HopperSession, HopperShared
+
+        planner = DiffusionPlanner.load(directory, hint=hint)
+        env = scene.make_env()
+        model = env.unwrapped.model
+
+        def make_recorder(path: Path, name: str) -> RerunRecorder:
+            return HopperRecorder(
+                path, scene=scene.name, checkpoint=planner.checkpoint_id, model=model, dt=scene.dt, recording_name=name
+            )
+
+        recorder = None
+        if config.record:
+            try:
+                recorder = make_recorder(Path(config.record), f"playground session {time.strftime('%Y-%m-%d %H:%M')}")
+                print(f"recording the session to {config.record}")
+            except DogError as e:
+                print(f"warning: {e}; the playground runs without recording", file=sys.stderr)
+        self.shared = HopperShared(
+            planner=planner,
+            executor=load_executor(directory, hint=hint),
+            plan_lock=threading.Lock(),
+            make_recorder=make_recorder,
+            rollouts_dir=Path(config.rollouts_dir),
+            recordings_dir=Path(config.recordings_dir),
+            recorder=recorder,
+        )
+        self.server = viser.ViserServer(host=config.host, port=config.port, label="DOG Playground: hopper")
+        self._session_type = HopperSession
+        cam = self.server.initial_camera
+        cam.look_at, cam.position, cam.up = (0.0, 0.0, 0.8), (0.5, -4.0, 1.4), (0.0, 0.0, 1.0)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
 
@@ -99,7 +140,7 @@ class Playground:
         cam.up = (0.0, 0.0, 1.0)
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        self.sessions[client.client_id] = Session(client, self.shared)
+        self.sessions[client.client_id] = self._session_type(client, self.shared)
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         session = self.sessions.pop(client.client_id, None)

@@ -391,7 +391,8 @@ class Session:
         spec, samples, planned_at = since
         if spec != goal.to_spec() or samples != int(self.samples.value):
             return None
-        return shift_plans(last.plans, (step - planned_at) / self.shared.planner.stride, self.shared.planner.stride)
+        planner = self.shared.planner
+        return shift_plans(last.plans, (step - planned_at) / planner.stride, *self._pairs)
 
     def _plan(self, goal, state, step: int, init: np.ndarray | None = None) -> Plan:
         history = torch.from_numpy(np.array(self.history, dtype=np.float32)) if goal.needs_history else None

@@ -54,7 +54,7 @@ def test_shift_plans_drops_the_past_and_extends_the_end():
     plans = np.zeros((1, 2, 8, 4), np.float32)
     plans[..., 0] = np.arange(8)  # x = i, moving at vx = 50 m/s so one plan step of stride 2 is 1 m
     plans[..., 2] = 50.0
-    out = shift_plans(plans, 3, stride=2)
+    out = shift_plans(plans, 3)
     np.testing.assert_allclose(out[0, 0, :5, 0], [3, 4, 5, 6, 7])
     np.testing.assert_allclose(out[0, 0, 5:, 0], [8, 9, 10])
     assert out.shape == plans.shape
@@ -83,3 +83,14 @@ def test_bench_tiny_reports_every_configuration(tmp_path, capsys):
     assert {(r["samples"], r["horizon"]) for r in report["scaling"]["rows"]} >= {(16, 64), (256, 64), (64, 128)}
     assert report["recording"]["on"]["p50_ms"] > 0 and report["recording"]["off"]["ms_per_env_step"] > 0
     assert "| reference |" in capsys.readouterr().out
+
+
+def test_shift_plans_extends_each_named_position_velocity_pair():
+    # hopper-like: dims (z, a, vz, va) with pairs (0, 2), (1, 3), 0.008 s per plan step
+    plans = np.zeros((1, 4, 4), np.float32)
+    plans[..., 0] = 1.0 + 0.008 * np.arange(4)  # z rising at vz = 1
+    plans[..., 2] = 1.0
+    plans[..., 1] = 0.5  # a held still, va = 0
+    out = shift_plans(plans, 2, ((0, 2), (1, 3)), 0.008)
+    np.testing.assert_allclose(out[0, :, 0], 1.0 + 0.008 * np.arange(2, 6), rtol=1e-6)
+    np.testing.assert_allclose(out[0, :, 1], 0.5)

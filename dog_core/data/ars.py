@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from dog_core.envs.hopper import hopper_step, is_default_hopper_v5
 from dog_core.errors import DogError
 
 POLICY_FORMAT = "dog-linear-policy-v1"
@@ -191,7 +192,7 @@ class EpisodeRunner:
         self.action_dtype = space.dtype
         self.obs_dim = int(self.env.observation_space.shape[0])
         self.act_dim = int(space.shape[0])
-        self.direct = direct and _is_default_hopper_v5(self.env.unwrapped)
+        self.direct = direct and is_default_hopper_v5(self.env.unwrapped)
 
     def run(self, w: np.ndarray, b: np.ndarray, seed: int, action_noise: float = 0.0) -> Episode:
         """One episode of a = clip(w @ obs + b [+ N(0, action_noise)]) from reset seed `seed`."""
@@ -229,53 +230,19 @@ class EpisodeRunner:
 
     def _loop_direct(self, w, b, noise, obs, act, rew) -> tuple[int, bool]:
         """HopperEnv.step's arithmetic, in the same order, so the floats come out the same."""
-        import mujoco
-
         u = self.env.unwrapped
-        model, data = u.model, u.data
-        qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
-        nstep, dt, mj_step = u.frame_skip, u.dt, mujoco.mj_step
+        model, data, nstep, dt = u.model, u.data, u.frame_skip, u.dt
         lo, hi = self.action_low, self.action_high
         for t in range(len(act)):
             a = w @ obs[t] + b
             if noise is not None:
                 a += noise[t]
             np.clip(a, lo, hi, out=a)
-            at = act[t]
-            at[:] = a
-            x0 = qpos[0]
-            ctrl[:] = at
-            mj_step(model, data, nstep)
-            row = obs[t + 1]
-            row[:5] = qpos[1:]
-            np.clip(qvel, -10.0, 10.0, out=row[5:])
-            healthy = (
-                0.7 < qpos[1] and -0.2 < qpos[2] < 0.2 and np.abs(qpos[2:]).max() < 100.0 and np.abs(qvel).max() < 100.0
-            )
-            rew[t] = (qpos[0] - x0) / dt + (1.0 if healthy else 0.0) - 1e-3 * np.sum(np.square(at))
+            act[t] = a
+            rew[t], healthy = hopper_step(model, data, act[t], nstep, dt, obs[t + 1])
             if not healthy:
                 return t + 1, True
         return len(act), False
-
-
-def _is_default_hopper_v5(u) -> bool:
-    """Whether `u` is gymnasium's HopperEnv v5 with the defaults `_direct_step` hard-codes."""
-    try:
-        from gymnasium.envs.mujoco.hopper_v5 import HopperEnv
-    except ImportError:
-        return False
-    return (
-        type(u) is HopperEnv
-        and u.frame_skip == 4
-        and u._forward_reward_weight == 1.0
-        and u._ctrl_cost_weight == 1e-3
-        and u._healthy_reward == 1.0
-        and u._terminate_when_unhealthy
-        and tuple(u._healthy_state_range) == (-100.0, 100.0)
-        and tuple(u._healthy_z_range) == (0.7, float("inf"))
-        and tuple(u._healthy_angle_range) == (-0.2, 0.2)
-        and u._exclude_current_positions_from_observation
-    )
 
 
 # Worker processes: each holds one runner, built once.

@@ -24,6 +24,8 @@ class OfflineDataset:
     dataset_id: str
     observations: list[np.ndarray]
     actions: list[np.ndarray]
+    returns: np.ndarray | None = None
+    """[num_episodes] each episode's summed reward, where the dataset records rewards."""
 
     @property
     def num_episodes(self) -> int:
@@ -71,7 +73,7 @@ def load_offline_dataset(dataset_id: str) -> OfflineDataset:
     except Exception as e:  # corrupt metadata or hdf5
         raise DogError(f"dataset {dataset_id!r} could not be read: {e}") from None
     maze_map = _pointmaze_map(dataset)
-    observations, actions = [], []
+    observations, actions, returns = [], [], []
     for episode in dataset.iterate_episodes():
         obs = episode.observations
         if isinstance(obs, dict):
@@ -91,9 +93,12 @@ def load_offline_dataset(dataset_id: str) -> OfflineDataset:
             )
         observations.append(obs)
         actions.append(act)
+        rewards = getattr(episode, "rewards", None)
+        returns.append(float(np.sum(rewards)) if rewards is not None and len(rewards) == len(act) else np.nan)
     if not observations:
         raise DogError(f"dataset {dataset_id!r} has no episodes")
-    return OfflineDataset(dataset_id=dataset_id, observations=observations, actions=actions)
+    ret = np.array(returns) if np.isfinite(returns).all() else None
+    return OfflineDataset(dataset_id=dataset_id, observations=observations, actions=actions, returns=ret)
 
 
 def _pointmaze_map(dataset) -> list[list] | None:

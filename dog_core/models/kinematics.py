@@ -20,6 +20,7 @@ from dog_core.errors import DogError
 from dog_core.models.normalizer import LimitsNormalizer
 
 DT = 0.01
+"""The maze's env step in seconds (scenes carry their own: `Scene.dt`)."""
 
 
 @dataclass(frozen=True)
@@ -43,15 +44,26 @@ class KinematicConfig:
             raise DogError(f"kinematic features need step_seconds > 0, got {self.step_seconds}")
 
     @classmethod
-    def for_dims(cls, dims: tuple[str, ...], normalizer: LimitsNormalizer, stride: int) -> KinematicConfig:
-        """Pair every dim `q` with `vq` where both exist (x with vx, y with vy)."""
-        pairs = tuple((dims.index(d), dims.index(f"v{d}")) for d in dims if f"v{d}" in dims)
+    def for_dims(
+        cls,
+        dims: tuple[str, ...],
+        normalizer: LimitsNormalizer,
+        stride: int,
+        dt: float = DT,
+        positions: tuple[str, ...] | None = None,
+    ) -> KinematicConfig:
+        """Pair every dim `q` with `vq` where both exist (x with vx, y with vy), or only the `positions` named."""
+        pairs = tuple(
+            (dims.index(d), dims.index(f"v{d}"))
+            for d in dims
+            if f"v{d}" in dims and (positions is None or d in positions)
+        )
         if not pairs:
             raise DogError(f"no (q, vq) position/velocity pairs among the state dims {dims}")
         lo, hi = normalizer.low, normalizer.high
         return cls(
             pairs=pairs,
-            step_seconds=stride * DT,
+            step_seconds=stride * dt,
             pos_half_range=tuple((hi[p] - lo[p]) / 2 for p, _ in pairs),
             vel_half_range=tuple((hi[v] - lo[v]) / 2 for _, v in pairs),
             vel_mid=tuple((hi[v] + lo[v]) / 2 for _, v in pairs),

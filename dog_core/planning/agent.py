@@ -11,10 +11,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import mujoco
 import numpy as np
 import torch
 
+from dog_core.envs.episodes import EpisodeBatch, MazeEpisodes
 from dog_core.envs.point_maze import PointMazeEnv
 from dog_core.errors import DogError
 from dog_core.goals.goal import Goal
@@ -60,11 +60,21 @@ class Rollout:
     plans: list[Plan] = field(default_factory=list)
     recording_error: str | None = None
     """Why the recording (if one was asked for) stopped early; the rollout itself is complete."""
+    rewards: np.ndarray | None = None
+    """[E, T] the env's reward per step (0 where the world has none, and after an episode ends)."""
+    terminated: np.ndarray | None = None
+    """[E] whether the world ended the episode (the hopper fell)."""
 
 
-def shift_plans(plans: np.ndarray, plan_steps: float, stride: int, dt: float = 0.01) -> np.ndarray:
+def shift_plans(
+    plans: np.ndarray,
+    plan_steps: float,
+    pairs: tuple[tuple[int, int], ...] = ((0, 2), (1, 3)),
+    step_seconds: float = 0.02,
+) -> np.ndarray:
     """Plans [..., H, D] advanced by `plan_steps` (rounded): the states that passed are dropped and
-    the end is extended at the last planned velocity (positions; velocities held)."""
+    the end is extended at the last planned velocity of each (position, velocity) pair (other
+    dims held). The defaults are the maze's (x, vx), (y, vy) at stride 2."""
     k = int(round(plan_steps))
     if k <= 0:
         return plans.copy()
@@ -74,17 +84,19 @@ def shift_plans(plans: np.ndarray, plan_steps: float, stride: int, dt: float = 0
     last = plans[..., -1:, :]
     i = np.arange(1, k + 1, dtype=plans.dtype)[:, None]
     tail = np.repeat(last, k, axis=-2)
-    if plans.shape[-1] >= 4:  # (x, y, vx, vy): carry on at the last velocity
-        tail[..., :2] = last[..., :2] + i * last[..., 2:4] * stride * dt
+    for p, v in pairs:
+        tail[..., p] = last[..., p] + i[:, 0] * last[..., v] * step_seconds
     return np.concatenate([kept, tail], axis=-2)
 
 
-def anchor_plans(plans: np.ndarray, states: np.ndarray) -> np.ndarray:
-    """Translate each episode's plans [E, N, H, D] so their first position is where the agent is now
-    ([E, D]): the executed path drifts from the plan, and a warm start should not inherit the gap."""
+def anchor_plans(plans: np.ndarray, states: np.ndarray, pairs: tuple[tuple[int, int], ...] = ((0, 2), (1, 3))) -> np.ndarray:
+    """Translate each episode's plans [E, N, H, D] in their position dims so their first state is
+    where the agent is now ([E, D]): the executed path drifts from the plan, and a warm start should
+    not inherit the gap."""
     out = plans.copy()
-    offset = states[:, None, None, :2] - plans[:, :, :1, :2]
-    out[..., :2] += offset
+    pos = [p for p, _ in pairs]
+    offset = states[:, None, None, pos] - plans[:, :, :1, pos]
+    out[..., pos] += offset
     out[..., 0, :] = states[:, None, :]
     return out
 
@@ -96,7 +108,7 @@ class Agent:
         self,
         planner: DiffusionPlanner,
         executor,
-        env: PointMazeEnv,
+        env: PointMazeEnv | None,
         goal: Goal,
         settings: SamplerSettings,
         config: AgentConfig = AgentConfig(),
@@ -112,47 +124,37 @@ class Agent:
 
     def run(
         self,
-        starts: np.ndarray,
+        starts: np.ndarray | EpisodeBatch,
         seed: int = 0,
         done_fn: Callable[[np.ndarray], np.ndarray] | None = None,
         keep_plans: bool = False,
         recorder: RerunRecorder | None = None,
         episode_names: list[str] | None = None,
     ) -> Rollout:
-        """Run episodes from `starts` [E, 2 or 4] until `done_fn(states [E, D]) -> bool [E]` or max_steps.
+        """Run episodes until `done_fn(states [E, D]) -> bool [E]`, the world ends them (a fall),
+        or max_steps. `starts`: maze starts [E, 2 or 4] in the agent's env, or any `EpisodeBatch`.
 
         With a `recorder`, every env step and replan of episode e is logged under
         `episode_names[e]` (default `episode_000`...), and the file is flushed at the end.
         """
-        starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
-        n_ep, cfg = len(starts), self.config
-        datas = []
-        for s in starts:
-            self.env.reset(options={"start": s})  # validates each start against walls and obstacles
-            d = mujoco.MjData(self.env.model)
-            d.qpos[:] = s[:2]
-            d.qvel[:] = s[2:4] if len(s) == 4 else 0.0
-            mujoco.mj_forward(self.env.model, d)
-            datas.append(d)
+        world = starts if hasattr(starts, "observe") else MazeEpisodes(self.env, starts)
+        n_ep, cfg = world.n, self.config
         dim = self.planner.state_dim
         states = np.full((n_ep, cfg.max_steps + 1, dim), np.nan, dtype=np.float32)
-        actions = np.full((n_ep, cfg.max_steps, 2), np.nan, dtype=np.float32)
+        actions = np.full((n_ep, cfg.max_steps, world.action_dim), np.nan, dtype=np.float32)
         alive = np.ones(n_ep, dtype=bool)
         done_step = np.full(n_ep, cfg.max_steps)
         contact = np.zeros(n_ep, dtype=bool)
-        obstacle_geoms = self.env._obstacle_geoms
-        particle = self.env._particle_geom
         rollout = Rollout(states, actions, done_step, contact)
+        rollout.rewards = np.zeros((n_ep, cfg.max_steps), dtype=np.float64)
+        rollout.terminated = np.zeros(n_ep, dtype=bool)
 
-        def current() -> np.ndarray:
-            return np.array([[d.qpos[0], d.qpos[1], d.qvel[0], d.qvel[1]] for d in datas], dtype=np.float32)
-
-        states[:, 0] = current()
+        states[:, 0] = world.observe()
         plan_start, chosen, last_plan = 0, None, None
         pairs = position_velocity_pairs(self.planner)
-        own = self.env.data
         names = episode_names or [f"episode_{e:03d}" for e in range(n_ep)]
         if len(names) != n_ep:
+            world.close()
             raise DogError(f"{len(names)} episode names for {n_ep} episodes")
         log = recorder if recorder is not None and recorder.active else None
         in_force: list[dict[str, float]] = [{} for _ in range(n_ep)]
@@ -162,7 +164,7 @@ class Agent:
                 log.log_step(names[e], 0, states[e, 0], None)
         try:
             for t in range(cfg.max_steps):
-                now = current()
+                now = world.observe()
                 if done_fn is not None:
                     finished = alive & done_fn(now)
                     done_step[finished] = t
@@ -178,8 +180,8 @@ class Agent:
                         history = torch.from_numpy(np.nan_to_num(states[:, : t + 1]))
                     init = None
                     if cfg.warm_start and last_plan is not None and not self._goal_changed:
-                        init = shift_plans(last_plan.plans, (t - plan_start) / self.planner.stride, self.planner.stride)
-                        init = anchor_plans(init, now)
+                        init = shift_plans(last_plan.plans, (t - plan_start) / self.planner.stride, *pairs)
+                        init = anchor_plans(init, now, pairs[0])
                     plan = sample_plans(
                         self.planner, self.goal, now, self.settings, seed=seed + t, history=history, init=init
                     )
@@ -196,20 +198,21 @@ class Agent:
                 act = self.executor.act(torch.from_numpy(now), torch.from_numpy(waypoint.astype(np.float32)))
                 act = act.numpy().astype(np.float64)
                 for e in np.nonzero(alive)[0]:
-                    self.env.data = datas[e]
-                    self.env.advance(float(act[e, 0]), float(act[e, 1]))
-                    d = datas[e]
-                    for c in range(d.ncon):
-                        g1, g2 = d.contact[c].geom1, d.contact[c].geom2
-                        if particle in (g1, g2) and (g1 in obstacle_geoms or g2 in obstacle_geoms):
-                            contact[e] = True
+                    reward, terminated = world.step(e, act[e])
+                    rollout.rewards[e, t] = reward
+                    contact[e] |= world.touched_obstacle(e)
+                    if terminated:
+                        rollout.terminated[e] = True
+                        done_step[e] = t + 1
+                after = world.observe()
                 actions[alive, t] = act[alive]
-                states[alive, t + 1] = current()[alive]
+                states[alive, t + 1] = after[alive]
                 if log is not None:
                     for e in np.nonzero(alive)[0]:
                         log.log_step(names[e], t + 1, states[e, t + 1], act[e], in_force[e])
+                alive &= ~rollout.terminated
         finally:
-            self.env.data = own
+            world.close()
             if log is not None:
                 for e in range(n_ep):
                     log.end_episode(names[e], int(np.isfinite(states[e, :, 0]).sum()) - 1)

@@ -16,6 +16,7 @@ import torch
 from dog_core.data.loader import OfflineDataset
 from dog_core.data.windows import ExecutorSamples, FlatEpisodes, PlannerWindows
 from dog_core.errors import DogError
+from dog_core.models.bc import BCConfig, BCNet
 from dog_core.models.diffusion import DiffusionConfig, GaussianDiffusion
 from dog_core.models.executor import ExecutorConfig, MLPExecutor
 from dog_core.models.kinematics import KinematicConfig
@@ -86,7 +87,9 @@ def train_planner(
     kinematics = None
     unet = config.unet
     if config.kinematic_features:
-        kinematics = KinematicConfig.for_dims(scene.state_dims, normalizer, config.stride)
+        kinematics = KinematicConfig.for_dims(
+            scene.state_dims, normalizer, config.stride, scene.dt, scene.kinematic_positions
+        )
         unet = replace(unet, extra_inputs=len(kinematics.pairs))
     model = TemporalUnet(unet)
     diffusion = GaussianDiffusion(config.diffusion, kinematics)
@@ -103,12 +106,25 @@ def train_planner(
         "unet": unet.to_dict(),
         "kinematics": kinematics.to_dict() if kinematics is not None else None,
         "diffusion": config.diffusion.to_dict(),
+        "dt": scene.dt,
         "horizon": config.horizon,
         "stride": config.stride,
         "seed": config.loop.seed,
         "parameters": sum(p.numel() for p in model.parameters()),
     }
     return train_loop(model, loss_fn, config.loop, out_dir, "planner", meta, progress=progress)
+
+
+def scene_defaults(scene: Scene) -> tuple[PlannerTrainConfig, ExecutorTrainConfig]:
+    """The default configs with the scene's plan shape, T_a and network sizes."""
+    planner = PlannerTrainConfig(horizon=scene.plan_horizon, stride=scene.plan_stride)
+    p_steps, e_steps = scene.train_steps
+    planner = replace(
+        planner, unet=replace(planner.unet, state_dim=scene.state_dim), loop=replace(planner.loop, steps=p_steps)
+    )
+    ex = ExecutorConfig(state_dim=scene.state_dim, action_dim=len(scene.action_dims), max_delta=scene.executor_max_delta)
+    executor = ExecutorTrainConfig(executor=ex)
+    return planner, replace(executor, loop=replace(executor.loop, steps=e_steps))
 
 
 def train_executor(
@@ -137,3 +153,29 @@ def train_executor(
         "seed": config.loop.seed,
     }
     return train_loop(model, loss_fn, config.loop, out_dir, "executor", meta, progress=progress)
+
+
+@dataclass(frozen=True)
+class BCTrainConfig:
+    """The behaviour-cloning baseline: MLP sizes and optimisation."""
+
+    bc: BCConfig = field(default_factory=BCConfig)
+    loop: LoopConfig = field(default_factory=lambda: LoopConfig(steps=20_000, batch_size=256, lr=1e-3, save_every=5000))
+
+
+def train_bc(scene: Scene, dataset: OfflineDataset, config: BCTrainConfig, out_dir: str | Path, progress: bool = True) -> LoopResult:
+    """Regress the dataset's actions on its states (the reward table's baseline)."""
+    flat, normalizer = _prepare(scene, dataset)
+    cfg = replace(config.bc, state_dim=scene.state_dim, action_dim=len(scene.action_dims))
+    pairs = ExecutorSamples(flat, 1)  # only its states that have an action are used
+    states = normalizer.normalize(torch.from_numpy(flat.states))
+    actions = torch.from_numpy(flat.actions)
+    torch.manual_seed(config.loop.seed)
+    model = BCNet(cfg)
+
+    def loss_fn(net, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
+        idx = torch.from_numpy(pairs.sources[rng.integers(len(pairs.sources), size=config.loop.batch_size)])
+        return (net(states[idx]) - actions[idx]).pow(2).mean()
+
+    meta = {"kind": "bc", **_data_meta(scene, dataset, normalizer), "bc": cfg.to_dict(), "seed": config.loop.seed}
+    return train_loop(model, loss_fn, config.loop, out_dir, "bc", meta, progress=progress)

@@ -1,0 +1,203 @@
+"""The hopper's scenarios and reward metrics (the paper's "Robotic movement control" panels).
+
+Every scenario starts from the same standing pose (gymnasium's Hopper-v5 reset, episode e with
+reset seed `seed * 1000 + e`) and steers the same unconditional planner with one goal term:
+faster / slower (maximize / minimize vx), higher / lower (maximize / minimize the torso height z).
+An episode ends when the hopper falls (the env's own health test) or after `max_steps`.
+Returns are D4RL-normalised with D4RL's Hopper references.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dog_core.envs.episodes import HopperEpisodes
+from dog_core.errors import DogError
+from dog_core.goals import parse_goal
+from dog_core.planning.agent import Agent, AgentConfig, Rollout
+from dog_core.planning.guided import SamplerSettings
+from dog_core.planning.planner import DiffusionPlanner
+from dog_core.recording import RerunRecorder
+
+D4RL_HOPPER_RANDOM = -20.272305
+D4RL_HOPPER_EXPERT = 3234.3
+
+
+def normalized_return(ret: np.ndarray | float) -> np.ndarray:
+    """D4RL's score: 100 (R - random) / (expert - random)."""
+    return 100.0 * (np.asarray(ret, dtype=np.float64) - D4RL_HOPPER_RANDOM) / (D4RL_HOPPER_EXPERT - D4RL_HOPPER_RANDOM)
+
+
+@dataclass(frozen=True)
+class HopperScenario:
+    """A named goal for the hopper and the guidance scale it is measured with."""
+
+    name: str
+    goal: str
+    scale: float
+    description: str
+
+
+HOPPER_SCENARIOS: dict[str, HopperScenario] = {
+    s.name: s
+    for s in (
+        HopperScenario("unguided", "", 0.0, "the planner's own distribution"),
+        HopperScenario("faster", "maximize:vx", 0.1, "raise the forward speed"),
+        HopperScenario("slower", "minimize:vx", 0.1, "lower the forward speed"),
+        HopperScenario("higher", "maximize:z", 0.1, "raise the torso"),
+        HopperScenario("lower", "minimize:z", 0.1, "lower the torso"),
+    )
+}
+
+
+def get_hopper_scenarios(name: str) -> list[HopperScenario]:
+    """One hopper scenario by name, or all of them for 'all'."""
+    if name == "all":
+        return list(HOPPER_SCENARIOS.values())
+    if name not in HOPPER_SCENARIOS:
+        raise DogError(f"unknown hopper scenario {name!r}; known: all, {', '.join(HOPPER_SCENARIOS)}")
+    return [HOPPER_SCENARIOS[name]]
+
+
+@dataclass
+class HopperResult:
+    scenario: HopperScenario
+    rollout: Rollout
+    metrics: dict
+
+
+def episode_metrics(rollout: Rollout, x_travel: np.ndarray, dt: float, z_dim: int = 0) -> dict[str, np.ndarray]:
+    """Per episode: steps alive, forward speed (x travelled / time), mean torso height, return, fell."""
+    steps = rollout.done_step.astype(np.float64)
+    z = np.array([np.nanmean(s[: int(n) + 1, z_dim]) for s, n in zip(rollout.states, steps)])
+    ret = rollout.rewards.sum(axis=1)
+    return {
+        "steps": steps,
+        "speed": x_travel / np.maximum(steps * dt, dt),
+        "height": z,
+        "return": ret,
+        "normalized_return": normalized_return(ret),
+        "fell": rollout.terminated.astype(np.float64),
+    }
+
+
+def summarize(per_episode: dict[str, np.ndarray]) -> dict:
+    """Means and standard deviations of each per-episode metric, plus the lists themselves."""
+    out: dict = {}
+    for k, v in per_episode.items():
+        out[f"{k}_mean"] = float(v.mean())
+        out[f"{k}_std"] = float(v.std())
+    out["fall_rate"] = out.pop("fell_mean")
+    out.pop("fell_std")
+    out["per_episode"] = {k: v.tolist() for k, v in per_episode.items()}
+    return out
+
+
+def run_hopper(
+    planner: DiffusionPlanner,
+    executor,
+    env,
+    goal_spec: str,
+    episodes: int,
+    settings: SamplerSettings,
+    agent_config: AgentConfig,
+    seed: int = 0,
+    recorder: RerunRecorder | None = None,
+    names: list[str] | None = None,
+) -> tuple[Rollout, np.ndarray]:
+    """E closed-loop hopper episodes under one goal: the rollout and each episode's x travelled."""
+    if episodes < 1:
+        raise DogError(f"--episodes must be >= 1, got {episodes}")
+    goal = parse_goal(goal_spec, planner.state_dims)
+    world = HopperEpisodes(env, [seed * 1000 + e for e in range(episodes)])
+    x0 = world.x()
+    agent = Agent(planner, executor, None, goal, settings, agent_config)
+    rollout = agent.run(world, seed=seed, recorder=recorder, episode_names=names)
+    return rollout, world.x() - x0
+
+
+def evaluate_hopper_scenario(
+    planner: DiffusionPlanner,
+    executor,
+    env,
+    scenario: HopperScenario,
+    episodes: int,
+    settings: SamplerSettings,
+    agent_config: AgentConfig,
+    seed: int = 0,
+    recorder: RerunRecorder | None = None,
+) -> HopperResult:
+    """E episodes of one scenario; with a `recorder`, each is logged as `<scenario>/ep_NNN`."""
+    names = [f"{scenario.name}/ep_{k:03d}" for k in range(episodes)] if recorder is not None else None
+    rollout, travel = run_hopper(
+        planner, executor, env, scenario.goal, episodes, settings, agent_config, seed, recorder, names
+    )
+    dt = float(env.unwrapped.dt)
+    lat = np.array(rollout.plan_seconds) * 1000
+    metrics = {
+        "goal": scenario.goal,
+        "episodes": episodes,
+        "max_steps": agent_config.max_steps,
+        "guidance_scale": settings.scale,
+        "plan_latency_ms_p50": float(np.percentile(lat, 50)) if len(lat) else None,
+        **summarize(episode_metrics(rollout, travel, dt, planner.state_dims.index("z"))),
+    }
+    return HopperResult(scenario, rollout, metrics)
+
+
+def plot_hopper(results: list[HopperResult], path: str) -> None:
+    """The paper's panels: per scenario, the distributions of speed, torso height and normalised return."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = (("speed", "forward speed (m/s)"), ("height", "mean torso height z (m)"), ("normalized_return", "D4RL-normalised return"))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    labels = [r.scenario.name for r in results]
+    for ax, (key, title) in zip(axes, panels):
+        data = [np.asarray(r.metrics["per_episode"][key]) for r in results]
+        ax.boxplot(data, showmeans=True)
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=20)
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+LEVELS = ("medium", "medium-replay", "medium-expert")
+LEVEL_CHECKPOINTS = {"medium-expert": "hopper", "medium": "hopper-medium", "medium-replay": "hopper-medium-replay"}
+"""Checkpoint directory (under assets/checkpoints) trained on each level: the scene's own `hopper`
+is the medium-expert one, the playground's default."""
+PAPER_SCORES = {"medium": (52.9, 83.8), "medium-replay": (18.1, 94.2), "medium-expert": (52.5, 111.2)}
+"""The paper's (BC, DOG) normalised returns on D4RL's Hopper datasets, for the README's table."""
+FASTER = HOPPER_SCENARIOS["faster"]
+
+
+def run_policy(policy, env, episodes: int, seed: int = 0, max_steps: int = 1000) -> dict[str, np.ndarray]:
+    """E episodes of a state -> action policy (the BC baseline), from the same starts as the planner's."""
+    world = HopperEpisodes(env, [seed * 1000 + e for e in range(episodes)])
+    x0 = world.x()
+    alive = np.ones(episodes, dtype=bool)
+    rewards = np.zeros((episodes, max_steps))
+    states = np.full((episodes, max_steps + 1, 11), np.nan, dtype=np.float32)
+    done_step = np.full(episodes, max_steps)
+    terminated = np.zeros(episodes, dtype=bool)
+    states[:, 0] = world.observe()
+    import torch
+
+    for t in range(max_steps):
+        act = policy.act(torch.from_numpy(world.observe())).numpy().astype(np.float64)
+        for e in np.nonzero(alive)[0]:
+            rewards[e, t], fell = world.step(e, act[e])
+            if fell:
+                terminated[e], done_step[e] = True, t + 1
+        states[alive, t + 1] = world.observe()[alive]
+        alive &= ~terminated
+        if not alive.any():
+            break
+    rollout = Rollout(states, np.zeros((episodes, 0, 3)), done_step, np.zeros(episodes, bool), rewards=rewards, terminated=terminated)
+    return episode_metrics(rollout, world.x() - x0, float(env.unwrapped.dt))

@@ -1,0 +1,353 @@
+"""One browser tab of the hopper scene: the robot in MuJoCo physics, its plan as ghost poses.
+
+Sliders set the weights of two goal terms, forward speed (+ faster, - slower) and torso height
+(+ higher, - lower); presets set them for the paper's four goals. Every change re-samples the
+guided plan distribution from the current state: the chosen plan is drawn as a row of ghost poses
+(planned states through forward kinematics) and every plan's torso path as a thin line coloured by
+energy. Run steps the physics in real time, replanning every few steps; a fall ends the run.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import torch
+import trimesh
+import viser
+
+from dog_core.envs.episodes import HopperEpisodes
+from dog_core.envs.hopper_pose import HopperPoser
+from dog_core.errors import DogError
+from dog_core.goals import parse_goal
+from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
+from dog_core.recording import RerunRecorder, energy_colors
+from playground.latest_wins import LatestWins
+from playground.session_recording import SessionRecording
+
+HOPPER_PRESETS: dict[str, tuple[float, float]] = {
+    "unguided": (0.0, 0.0),
+    "faster": (1.0, 0.0),
+    "slower": (-1.0, 0.0),
+    "higher": (0.0, 1.0),
+    "lower": (0.0, -1.0),
+}
+"""(speed weight, height weight) of each preset."""
+BODY_RGB = (204, 153, 102)
+GHOST_RGB = (235, 235, 255)
+
+
+def hopper_goal_spec(speed: float, height: float) -> str:
+    """The goal text for the two sliders: `maximize:vx,w=0.5 ; minimize:z` and so on."""
+    terms = []
+    for dim, w in (("vx", speed), ("z", height)):
+        if abs(w) > 1e-9:
+            how = "maximize" if w > 0 else "minimize"
+            terms.append(f"{how}:{dim}" + ("" if abs(abs(w) - 1.0) < 1e-9 else f",w={abs(w):g}"))
+    return " ; ".join(terms)
+
+
+@dataclass
+class HopperShared:
+    """What every hopper tab uses: the model (loaded once) and recording."""
+
+    planner: object
+    executor: object
+    plan_lock: threading.Lock
+    make_recorder: Callable[[Path, str], RerunRecorder]
+    rollouts_dir: Path
+    recordings_dir: Path
+    recorder: RerunRecorder | None = None
+
+
+class HopperSession:
+    """Everything one client sees and does in the hopper scene."""
+
+    def __init__(self, client: viser.ClientHandle, shared: HopperShared) -> None:
+        self.client, self.shared = client, shared
+        self.dims = shared.planner.state_dims
+        self.env = gym.make("Hopper-v5")
+        self.dt = float(self.env.unwrapped.dt)
+        self.poser = HopperPoser(self.env.unwrapped.model)
+        self.lock = threading.RLock()
+        self.running, self.closed = False, False
+        self._thread: threading.Thread | None = None
+        self._stop_reason = "paused"
+        self.last_plan: Plan | None = None
+        self._followed: tuple[np.ndarray, int] | None = None
+        self._requested_at = -(10**9)
+        self._series: dict[str, list[float]] = {"t": [], "vx": [], "z": []}
+        self.worker = LatestWins(f"hopper-plan-{client.client_id}", on_error=self.show_error)
+        self.recording = SessionRecording(
+            client.client_id,
+            shared.make_recorder,
+            shared.recorder,
+            shared.rollouts_dir,
+            shared.recordings_dir,
+            on_error=lambda msg: client.add_notification("Recording stopped", msg, color="yellow"),
+        )
+        self._reset_world()
+        self._build_gui()
+        self._build_body()
+        self._draw_body()
+        self.refresh()
+
+    # -- state ---------------------------------------------------------------------------------
+    def _reset_world(self) -> None:
+        self.world = HopperEpisodes(self.env, [0])
+        self.x = float(self.world.x()[0])
+        self.state = self.world.observe()[0]
+        self.env_step, self.sim_time, self._followed = 0, 0.0, None
+
+    # -- GUI -----------------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        gui = self.client.gui
+        with gui.add_folder("Goal"):
+            self.preset = gui.add_dropdown("Preset", ["(custom)", *HOPPER_PRESETS], initial_value="faster")
+            self.speed_w = gui.add_slider("Speed weight", -1.0, 1.0, 0.05, 1.0, hint="+ faster, - slower")
+            self.height_w = gui.add_slider("Height weight", -1.0, 1.0, 0.05, 0.0, hint="+ higher, - lower")
+            self.spec_text = gui.add_markdown("")
+        with gui.add_folder("Sampler"):
+            self.samples = gui.add_slider("Samples", 2, 64, 2, 16)
+            self.steps = gui.add_slider("Diffusion steps", 1, 50, 1, 10)
+            self.scale = gui.add_slider("Guidance scale", 0.0, 0.5, 0.01, 0.1)
+            self.replan = gui.add_slider("Replan every (steps)", 1, 32, 1, 4)
+        with gui.add_folder("Run") as self.run_folder:
+            run, pause, reset = (gui.add_button(n) for n in ("Run", "Pause", "Reset"))
+            self.record = gui.add_checkbox("Record session", False, hint="record to a new .rrd; download it on stop")
+            self.status = gui.add_markdown("ready")
+            self.plot = gui.add_uplot(
+                data=(np.zeros(1), np.zeros(1), np.zeros(1)),
+                series=(
+                    viser.uplot.Series(label="t (s)"),
+                    viser.uplot.Series(label="vx (m/s)", stroke="teal"),
+                    viser.uplot.Series(label="z (m)", stroke="orange"),
+                ),
+                title="forward speed and torso height",
+                aspect=2.0,
+            )
+        self.preset.on_update(lambda _: self._apply_preset())
+        for h in (self.speed_w, self.height_w):
+            h.on_update(lambda _: self._on_weights())
+        for h in (self.samples, self.steps, self.scale):
+            h.on_update(lambda _: self.refresh())
+        run.on_click(lambda _: self.run())
+        pause.on_click(lambda _: self.pause())
+        reset.on_click(lambda _: self.reset())
+        self.record.on_update(lambda _: self._toggle_recording())
+
+    def _apply_preset(self) -> None:
+        name = self.preset.value
+        if name in HOPPER_PRESETS:
+            self._syncing = True
+            try:
+                self.speed_w.value, self.height_w.value = HOPPER_PRESETS[name]
+            finally:
+                self._syncing = False
+            self.refresh()
+
+    def _on_weights(self) -> None:
+        if getattr(self, "_syncing", False):
+            return
+        pair = (float(self.speed_w.value), float(self.height_w.value))
+        match = [k for k, v in HOPPER_PRESETS.items() if np.allclose(v, pair)]
+        self.preset.value = match[0] if match else "(custom)"
+        self.refresh()
+
+    def goal_spec(self) -> str:
+        return hopper_goal_spec(float(self.speed_w.value), float(self.height_w.value))
+
+    def settings(self) -> SamplerSettings:
+        return SamplerSettings(
+            samples=int(self.samples.value), method="ddim", steps=int(self.steps.value), scale=float(self.scale.value)
+        )
+
+    # -- planning ------------------------------------------------------------------------------
+    def refresh(self) -> None:
+        spec = self.goal_spec()
+        self.spec_text.content = f"goal: `{spec or '(none)'}`"
+        self.recording.event(self.env_step, f"goal: {spec or '(none)'}")
+        self.request_plan()
+
+    def request_plan(self) -> None:
+        self._requested_at = self.env_step
+        self.worker.submit(self._plan_job)
+
+    def _plan_job(self) -> None:
+        goal = parse_goal(self.goal_spec(), self.dims)
+        with self.lock:
+            state, step, x = self.state.copy(), self.env_step, self.x
+        with self.shared.plan_lock:
+            plan = sample_plans(self.shared.planner, goal, state[None], self.settings(), seed=None)
+        if not np.isfinite(plan.energy[0]).any():
+            raise DogError(f"goal {goal.to_spec()!r} gave no finite energy for any plan")
+        with self.lock:
+            self.last_plan = plan
+            self._followed = (plan.best()[0], step)
+        self.recording.replan(step, plan, goal.to_spec(), self.settings().describe())
+        if not self.closed:
+            self._draw_plan(plan, x)
+
+    # -- drawing -------------------------------------------------------------------------------
+    def _build_body(self) -> None:
+        sc = self.client.scene
+        sc.set_up_direction("+z")
+        floor = trimesh.creation.box(extents=(80.0, 2.0, 0.02))
+        floor.apply_translation((38.0, 0.0, -0.01))
+        floor.visual = trimesh.visual.ColorVisuals(floor, vertex_colors=np.tile([60, 80, 100, 255], (8, 1)))
+        sc.add_mesh_trimesh("/world/floor", floor)
+        stripes = np.array([[[k, -1.0, 0.001], [k, 1.0, 0.001]] for k in range(-2, 79)], np.float32)
+        sc.add_line_segments("/world/metres", stripes, (120, 140, 160), thickness=0.01)
+        self.body = []
+        for r, half in zip(self.poser.radii, self.poser.half_lengths):
+            mesh = trimesh.creation.capsule(height=2 * float(half), radius=float(r), count=[12, 12])
+            mesh.visual = trimesh.visual.ColorVisuals(mesh, vertex_colors=np.tile([*BODY_RGB, 255], (len(mesh.vertices), 1)))
+            self.body.append(mesh)
+        self.body_handles = [sc.add_mesh_trimesh(f"/hopper/{n}", m) for n, m in zip(self.poser.names, self.body)]
+
+    def _draw_body(self) -> None:
+        d = self.poser.data
+        self.poser.segments(self.x, self.state)  # runs the kinematics into poser.data
+        quat = np.zeros(4)
+        for h, g in zip(self.body_handles, self.poser.geoms):
+            mujoco.mju_mat2Quat(quat, d.geom_xmat[g])
+            h.position, h.wxyz = tuple(d.geom_xpos[g]), tuple(quat)
+        cam = self.client.camera
+        try:
+            cam.look_at = (self.x, 0.0, 0.8)
+            cam.position = (self.x + 0.5, -4.0, 1.4)
+        except Exception:  # noqa: BLE001 - a camera not yet known to the client
+            pass
+
+    def _draw_plan(self, plan: Plan, x0: float) -> None:
+        plans, energy = plan.plans[0], plan.energy[0]
+        ghosts = self.poser.plan_segments(x0, plans[plan.chosen[0]], self.dt, every=4)
+        sc = self.client.scene
+        sc.add_line_segments("/session/ghosts", ghosts.reshape(-1, 2, 3), GHOST_RGB, thickness=0.02)
+        vx = plans[..., 5].astype(np.float64)
+        x = x0 + np.concatenate([np.zeros((len(plans), 1)), np.cumsum(0.5 * (vx[:, 1:] + vx[:, :-1]) * self.dt, axis=1)], 1)
+        torso = np.stack([x, np.full_like(x, 0.3), plans[..., 0]], axis=-1).astype(np.float32)
+        seg = np.stack([torso[:, :-1], torso[:, 1:]], axis=2).reshape(-1, 2, 3)
+        cols = np.repeat(energy_colors(energy)[:, None, :], plans.shape[1] - 1, axis=1).reshape(-1, 3)
+        sc.add_line_segments("/session/plans", seg, np.repeat(cols[:, None], 2, axis=1), thickness=0.008)
+        mean_vx, mean_z = float(plans[..., 5].mean()), float(plans[..., 0].mean())
+        self.status.content = (
+            f"plan: {plan.seconds * 1000:.0f} ms, {len(plans)} samples; planned vx {mean_vx:.2f} m/s, z {mean_z:.2f} m"
+            + (" (running)" if self.running else "")
+        )
+
+    def show_error(self, e: BaseException) -> None:
+        msg = str(e) if isinstance(e, DogError) else f"{type(e).__name__}: {e}"
+        self.client.add_notification("Error", msg, auto_close_seconds=6.0, color="red")
+        self.status.content = f"error: {msg}"
+
+    # -- recording -----------------------------------------------------------------------------
+    def _toggle_recording(self) -> None:
+        if self.record.value and self.recording.toggled is None:
+            path = self.recording.start_toggle()
+            if path is None:
+                self.record.value = False
+                return
+            self.recording.event(self.env_step, f"goal: {self.goal_spec() or '(none)'}")
+            self.recording.step(self.env_step, self.state, None, {})
+            self.client.add_notification("Recording", f"to {path}", auto_close_seconds=4.0)
+        elif not self.record.value and self.recording.toggled is not None:
+            path = self.recording.stop_toggle()
+            if path is not None:
+                self.client.send_file_download(path.name, path.read_bytes())
+                self.client.add_notification("Recording saved", f"{path} (downloading)", auto_close_seconds=6.0)
+
+    # -- rollouts ------------------------------------------------------------------------------
+    def run(self) -> None:
+        if self.running:
+            return
+        plan = self.last_plan if self._followed is not None else None
+        self.recording.start_rollout(self.env_step, self.state, self.goal_spec(), [], plan, self.settings().describe())
+        self._stop_reason = "paused"
+        self.running = True
+        self._thread = threading.Thread(target=self._rollout_loop, daemon=True)
+        self._thread.start()
+
+    def pause(self) -> None:
+        self.running = False
+
+    def reset(self) -> None:
+        self._stop_reason = "reset"
+        self.running = False
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        self.recording.event(self.env_step, "reset")
+        self.recording.new_episode()
+        with self.lock:
+            self._reset_world()
+            self._series = {"t": [], "vx": [], "z": []}
+        self._draw_body()
+        self.recording.step(0, self.state, None, {})
+        self.refresh()
+
+    def _rollout_loop(self) -> None:
+        t_start = time.perf_counter() - self.sim_time
+        try:
+            while self.running:
+                if self._advance():
+                    self.client.add_notification("Fell", f"after {self.sim_time:.2f} s", auto_close_seconds=5.0, color="red")
+                    self._stop_reason = "fell"
+                    self.running = False
+                    break
+                lag = self.sim_time - (time.perf_counter() - t_start)
+                if lag > 0:
+                    time.sleep(lag)
+        except BaseException as e:  # noqa: BLE001 - report, never crash the server
+            self._stop_reason = f"error: {e}"
+            self.show_error(e)
+            self.running = False
+        finally:
+            path = self.recording.end_rollout(self.env_step, self._stop_reason)
+            if path is not None:
+                self.status.content += f"  \nrollout saved: {path}"
+
+    def _advance(self) -> bool:
+        """One env step with closed-loop replanning; returns whether the hopper fell."""
+        if self._followed is None:
+            self.request_plan()
+            self.worker.wait_idle(timeout=60.0)
+        elif self.env_step - self._requested_at >= int(self.replan.value) and not self.worker.busy:
+            self.request_plan()
+        with self.lock:
+            if self._followed is None:
+                raise DogError("no plan to follow yet")
+            plan, planned_at = self._followed
+            state = self.state.copy()
+        due = min(self.env_step - planned_at + 1, plan.shape[0] - 1)
+        act = self.shared.executor.act(torch.from_numpy(state[None]), torch.from_numpy(plan[due][None])).numpy()[0]
+        _, fell = self.world.step(0, act.astype(np.float64))
+        with self.lock:
+            self.env_step += 1
+            self.sim_time += self.dt
+            self.state = self.world.observe()[0]
+            self.x = float(self.world.x()[0])
+        self.recording.step(self.env_step, self.state, act, {})
+        if self.env_step % 2 == 0 or fell:
+            self._draw_body()
+        if self.env_step % 10 == 0:
+            s = self._series
+            s["t"].append(self.sim_time)
+            s["vx"].append(float(self.state[5]))
+            s["z"].append(float(self.state[0]))
+            self.plot.data = (np.array(s["t"]), np.array(s["vx"]), np.array(s["z"]))
+        return fell
+
+    def close(self) -> None:
+        self._stop_reason = "tab closed"
+        self.closed = True
+        self.running = False
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        self.worker.stop()
+        self.recording.close(self.env_step)
