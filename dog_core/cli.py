@@ -324,7 +324,9 @@ def _hopper_settings(args: argparse.Namespace):
     from dog_core.planning.agent import AgentConfig
     from dog_core.planning.guided import SamplerSettings
 
-    settings = SamplerSettings(samples=args.samples, method=args.sample_method, steps=args.steps, grad_norm=args.grad_norm)
+    settings = SamplerSettings(
+        samples=args.samples, method=args.sample_method, steps=args.steps, grad_norm=args.grad_norm
+    )
     agent_cfg = AgentConfig(
         replan_every=4 if args.replan_every is None else args.replan_every,
         max_steps=1000 if args.max_steps is None else args.max_steps,
@@ -421,7 +423,9 @@ def _cmd_rewards(args: argparse.Namespace) -> int:
     report, lines = {}, []
     for lv in levels:
         directory = ASSETS / "checkpoints" / LEVEL_CHECKPOINTS[lv]
-        hint = f"python -m dog_core train --scene hopper --dataset-id {dataset_id_for(lv)} --out {directory} [--baseline]"
+        hint = (
+            f"python -m dog_core train --scene hopper --dataset-id {dataset_id_for(lv)} --out {directory} [--baseline]"
+        )
         dataset = load_offline_dataset(dataset_id_for(lv))
         if dataset.returns is None:
             raise DogError(f"dataset {dataset.dataset_id!r} records no rewards")
@@ -449,7 +453,13 @@ def _cmd_rewards(args: argparse.Namespace) -> int:
         print(line, flush=True)
     _write_json(
         args.json,
-        {"episodes": args.episodes, "settings": settings.__dict__, "agent": agent_cfg.__dict__, "seed": args.seed, "levels": report},
+        {
+            "episodes": args.episodes,
+            "settings": settings.__dict__,
+            "agent": agent_cfg.__dict__,
+            "seed": args.seed,
+            "levels": report,
+        },
     )
     return 0
 
@@ -581,7 +591,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--planner-only", action="store_true")
     tr.add_argument("--executor-only", action="store_true")
     tr.add_argument(
-        "--baseline", action="store_true", help="train only the behaviour-cloning baseline (bc.*; --executor-steps sets its steps)"
+        "--baseline",
+        action="store_true",
+        help="train only the behaviour-cloning baseline (bc.*; --executor-steps sets its steps)",
     )
     tr.add_argument("--planner-steps", type=int, default=None, help="override the planner's training steps")
     tr.add_argument("--executor-steps", type=int, default=None, help="override the executor's training steps")
@@ -613,7 +625,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--start", type=float, nargs=2, metavar=("X", "Y"), default=None)
     ev.add_argument("--goal", default=None, help="a custom goal spec (runs one 'custom' scenario)")
     ev.add_argument("--obstacle", action="append", default=[], help="a solid obstacle spec (repeatable)")
-    ev.add_argument("--max-steps", type=int, default=None, help="env steps per episode (default: maze 400, hopper 1000)")
+    ev.add_argument(
+        "--max-steps", type=int, default=None, help="env steps per episode (default: maze 400, hopper 1000)"
+    )
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument(
         "--method",
@@ -629,7 +643,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--scale", type=float, default=None, help="guidance scale for every scenario (default: each its own)"
     )
     ev.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
-    ev.add_argument("--replan-every", type=int, default=None, help="env steps between replans (default: maze 12, hopper 4)")
+    ev.add_argument(
+        "--replan-every", type=int, default=None, help="env steps between replans (default: maze 12, hopper 4)"
+    )
     ev.add_argument(
         "--path-velocity",
         type=float,

@@ -319,7 +319,9 @@ class HopperRecorder(RerunRecorder):
     (exact up to the trapezoid rule: the env's vx is the torso's own, clipped only beyond 10 m/s).
     """
 
-    def __init__(self, path: str | Path, *, scene: str, checkpoint: str, model: mujoco.MjModel, dt: float, **kw) -> None:
+    def __init__(
+        self, path: str | Path, *, scene: str, checkpoint: str, model: mujoco.MjModel, dt: float, **kw
+    ) -> None:
         from dog_core.envs.hopper_pose import HopperPoser
 
         self.dt = float(dt)
@@ -329,7 +331,9 @@ class HopperRecorder(RerunRecorder):
         rr = _rr()
         self.rec.log(
             "world/floor",
-            rr.Boxes3D(centers=[(29.0, 0.0, -0.01)], half_sizes=[(31.0, 1.0, 0.01)], colors=[(60, 80, 100)], fill_mode="solid"),
+            rr.Boxes3D(
+                centers=[(29.0, 0.0, -0.01)], half_sizes=[(31.0, 1.0, 0.01)], colors=[(60, 80, 100)], fill_mode="solid"
+            ),
             static=True,
         )
 
@@ -358,7 +362,9 @@ class HopperRecorder(RerunRecorder):
             x = self._advance_x(episode, float(state[5]))
             segs = self.poser.segments(x, state)
             self._at(step)
-            self.rec.log(f"world/{episode}/body", rr.LineStrips3D(list(segs), radii=self.poser.radii, colors=[(204, 153, 102)]))
+            self.rec.log(
+                f"world/{episode}/body", rr.LineStrips3D(list(segs), radii=self.poser.radii, colors=[(204, 153, 102)])
+            )
             self.rec.log(f"speed/{episode}", rr.Scalars(float(state[5])))
             self.rec.log(f"height/{episode}", rr.Scalars(float(state[0])))
             if action is not None:
@@ -376,11 +382,15 @@ class HopperRecorder(RerunRecorder):
         with self._lock:
             x0 = self._x.get(episode, (0.0, None))[0]
             vx = plans[..., 5].astype(np.float64)
-            x = x0 + np.concatenate([np.zeros((len(plans), 1)), np.cumsum(0.5 * (vx[:, 1:] + vx[:, :-1]) * self.dt, axis=1)], axis=1)
+            x = x0 + np.concatenate(
+                [np.zeros((len(plans), 1)), np.cumsum(0.5 * (vx[:, 1:] + vx[:, :-1]) * self.dt, axis=1)], axis=1
+            )
             torso = np.stack([x, np.zeros_like(x), plans[..., 0]], axis=-1).astype(np.float32)
             ghosts = self.poser.plan_segments(x0, plans[chosen], self.dt)
             self._at(step)
-            self.rec.log(f"world/{episode}/plans", rr.LineStrips3D(list(torso), radii=0.004, colors=energy_colors(energy)))
+            self.rec.log(
+                f"world/{episode}/plans", rr.LineStrips3D(list(torso), radii=0.004, colors=energy_colors(energy))
+            )
             self.rec.log(
                 f"world/{episode}/ghosts",
                 rr.LineStrips3D(list(ghosts.reshape(-1, 2, 3)), radii=0.01, colors=[(255, 255, 255, 90)]),

@@ -42,6 +42,10 @@ class Scene:
     """The executor's default T_a."""
     kinematic_positions: tuple[str, ...] | None = None
     """Position dims whose (q, vq) pair feeds the planner's kinematic residuals; None: every pair."""
+    predict: str = "v"
+    """What the planner's network predicts ('v', 'x0', 'epsilon'; see DiffusionConfig)."""
+    diffusion_steps: int = 1000
+    """N, the planner's noise schedule length."""
     train_steps: tuple[int, int] = (12_000, 20_000)
     """Default training steps of (planner, executor), sized for the time budget on 2 CPU cores."""
 
@@ -102,10 +106,15 @@ HOPPER = Scene(
     plan_stride=1,
     executor_max_delta=1,
     kinematic_positions=("z", "pitch", "thigh", "leg"),
-    train_steps=(10_000, 10_000),
+    predict="x0",
+    diffusion_steps=100,
+    train_steps=(8_000, 10_000),
 )
 """Locomotion plans look 32 env steps (0.26 s, about one hop) ahead at every env step and the
-executor is inverse dynamics (T_a = 1). The foot's pair is left out of the kinematic residuals:
+executor is inverse dynamics (T_a = 1). The planner predicts x0 on a 100-step schedule, as
+Diffuser does for locomotion: a v-predicting model of the same size (trained 10,000 steps) left
+white noise on the velocity channels (planned vx jumped ~1.9 m/s per step against 0.035 in the
+data) and the inverse-dynamics executor, handed such waypoints, felled the hopper in ~120 steps. The foot's pair is left out of the kinematic residuals:
 its velocity often hits the env's +-10 clip, so the data break p' - p = mean v dt there (residual
 std 0.022 against 0.0001 for the other joints)."""
 

@@ -207,7 +207,9 @@ class HopperSession:
         self.body = []
         for r, half in zip(self.poser.radii, self.poser.half_lengths):
             mesh = trimesh.creation.capsule(height=2 * float(half), radius=float(r), count=[12, 12])
-            mesh.visual = trimesh.visual.ColorVisuals(mesh, vertex_colors=np.tile([*BODY_RGB, 255], (len(mesh.vertices), 1)))
+            mesh.visual = trimesh.visual.ColorVisuals(
+                mesh, vertex_colors=np.tile([*BODY_RGB, 255], (len(mesh.vertices), 1))
+            )
             self.body.append(mesh)
         self.body_handles = [sc.add_mesh_trimesh(f"/hopper/{n}", m) for n, m in zip(self.poser.names, self.body)]
 
@@ -231,7 +233,9 @@ class HopperSession:
         sc = self.client.scene
         sc.add_line_segments("/session/ghosts", ghosts.reshape(-1, 2, 3), GHOST_RGB, thickness=0.02)
         vx = plans[..., 5].astype(np.float64)
-        x = x0 + np.concatenate([np.zeros((len(plans), 1)), np.cumsum(0.5 * (vx[:, 1:] + vx[:, :-1]) * self.dt, axis=1)], 1)
+        x = x0 + np.concatenate(
+            [np.zeros((len(plans), 1)), np.cumsum(0.5 * (vx[:, 1:] + vx[:, :-1]) * self.dt, axis=1)], 1
+        )
         torso = np.stack([x, np.full_like(x, 0.3), plans[..., 0]], axis=-1).astype(np.float32)
         seg = np.stack([torso[:, :-1], torso[:, 1:]], axis=2).reshape(-1, 2, 3)
         cols = np.repeat(energy_colors(energy)[:, None, :], plans.shape[1] - 1, axis=1).reshape(-1, 3)
@@ -296,7 +300,9 @@ class HopperSession:
         try:
             while self.running:
                 if self._advance():
-                    self.client.add_notification("Fell", f"after {self.sim_time:.2f} s", auto_close_seconds=5.0, color="red")
+                    self.client.add_notification(
+                        "Fell", f"after {self.sim_time:.2f} s", auto_close_seconds=5.0, color="red"
+                    )
                     self._stop_reason = "fell"
                     self.running = False
                     break

@@ -38,11 +38,15 @@ class LatestWins:
         with self._cv:
             return self._cv.wait_for(lambda: not self._busy and self._pending is None, timeout=timeout)
 
-    def stop(self) -> None:
+    def stop(self, timeout: float = 30.0) -> None:
+        """Drop the pending job and wait for the running one to finish: a daemon thread still inside
+        torch when the interpreter exits aborts the process ("terminate called ...")."""
         with self._cv:
             self._stopped = True
             self._pending = None
             self._cv.notify_all()
+        if threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
 
     def _loop(self) -> None:
         while True:

@@ -8,21 +8,13 @@ notification in that tab and the server keeps serving.
 
 from __future__ import annotations
 
-import socket
-
 import numpy as np
 import pytest
-from viser_client import ViserTestClient
+from viser_client import ViserTestClient, free_port
 
 from dog_core.evaluation.scenarios import SCENARIOS
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,7 @@ Uses viser internals (`viser._messages`), which is why pyproject pins viser's mi
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from collections.abc import Callable
@@ -20,6 +21,13 @@ import viser
 import zstandard
 from viser import _messages as vm
 from websockets.sync.client import connect
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 now, for a test server."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def decode_frame(raw: bytes) -> list[dict[str, Any]]:

@@ -45,5 +45,3 @@ def hopper_step(model, data, action: np.ndarray, nstep: int, dt: float, obs_out:
     )
     reward = (qpos[0] - x0) / dt + (1.0 if healthy else 0.0) - 1e-3 * np.sum(np.square(action))
     return float(reward), healthy
-
-

@@ -39,6 +39,8 @@ class HopperPoser:
         vx = plan[:, 5].astype(np.float64)
         x = x0 + np.concatenate([[0.0], np.cumsum(0.5 * (vx[1:] + vx[:-1]) * dt)])
         steps = range(every, len(plan), every)
-        return np.stack([self.segments(float(x[k]), plan[k]) for k in steps]) if len(plan) > every else np.zeros(
-            (0, len(self.geoms), 2, 3), np.float32
+        return (
+            np.stack([self.segments(float(x[k]), plan[k]) for k in steps])
+            if len(plan) > every
+            else np.zeros((0, len(self.geoms), 2, 3), np.float32)
         )

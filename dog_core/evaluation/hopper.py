@@ -144,6 +144,10 @@ def evaluate_hopper_scenario(
         "plan_latency_ms_p50": float(np.percentile(lat, 50)) if len(lat) else None,
         **summarize(episode_metrics(rollout, travel, dt, planner.state_dims.index("z"))),
     }
+    z = rollout.states[..., planner.state_dims.index("z")]
+    vx = rollout.states[..., planner.state_dims.index("vx")]
+    metrics["height_step_std"] = float(np.nanstd(z))  # over every executed step of every episode
+    metrics["vx_step_mean"] = float(np.nanmean(vx))
     return HopperResult(scenario, rollout, metrics)
 
 
@@ -154,7 +158,11 @@ def plot_hopper(results: list[HopperResult], path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = (("speed", "forward speed (m/s)"), ("height", "mean torso height z (m)"), ("normalized_return", "D4RL-normalised return"))
+    panels = (
+        ("speed", "forward speed (m/s)"),
+        ("height", "mean torso height z (m)"),
+        ("normalized_return", "D4RL-normalised return"),
+    )
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     labels = [r.scenario.name for r in results]
     for ax, (key, title) in zip(axes, panels):
@@ -199,5 +207,7 @@ def run_policy(policy, env, episodes: int, seed: int = 0, max_steps: int = 1000)
         alive &= ~terminated
         if not alive.any():
             break
-    rollout = Rollout(states, np.zeros((episodes, 0, 3)), done_step, np.zeros(episodes, bool), rewards=rewards, terminated=terminated)
+    rollout = Rollout(
+        states, np.zeros((episodes, 0, 3)), done_step, np.zeros(episodes, bool), rewards=rewards, terminated=terminated
+    )
     return episode_metrics(rollout, world.x() - x0, float(env.unwrapped.dt))

@@ -89,7 +89,9 @@ def shift_plans(
     return np.concatenate([kept, tail], axis=-2)
 
 
-def anchor_plans(plans: np.ndarray, states: np.ndarray, pairs: tuple[tuple[int, int], ...] = ((0, 2), (1, 3))) -> np.ndarray:
+def anchor_plans(
+    plans: np.ndarray, states: np.ndarray, pairs: tuple[tuple[int, int], ...] = ((0, 2), (1, 3))
+) -> np.ndarray:
     """Translate each episode's plans [E, N, H, D] in their position dims so their first state is
     where the agent is now ([E, D]): the executed path drifts from the plan, and a warm start should
     not inherit the gap."""

@@ -117,12 +117,18 @@ def train_planner(
 
 def scene_defaults(scene: Scene) -> tuple[PlannerTrainConfig, ExecutorTrainConfig]:
     """The default configs with the scene's plan shape, T_a and network sizes."""
-    planner = PlannerTrainConfig(horizon=scene.plan_horizon, stride=scene.plan_stride)
+    planner = PlannerTrainConfig(
+        horizon=scene.plan_horizon,
+        stride=scene.plan_stride,
+        diffusion=DiffusionConfig(n_steps=scene.diffusion_steps, predict=scene.predict),
+    )
     p_steps, e_steps = scene.train_steps
     planner = replace(
         planner, unet=replace(planner.unet, state_dim=scene.state_dim), loop=replace(planner.loop, steps=p_steps)
     )
-    ex = ExecutorConfig(state_dim=scene.state_dim, action_dim=len(scene.action_dims), max_delta=scene.executor_max_delta)
+    ex = ExecutorConfig(
+        state_dim=scene.state_dim, action_dim=len(scene.action_dims), max_delta=scene.executor_max_delta
+    )
     executor = ExecutorTrainConfig(executor=ex)
     return planner, replace(executor, loop=replace(executor.loop, steps=e_steps))
 
@@ -163,7 +169,9 @@ class BCTrainConfig:
     loop: LoopConfig = field(default_factory=lambda: LoopConfig(steps=20_000, batch_size=256, lr=1e-3, save_every=5000))
 
 
-def train_bc(scene: Scene, dataset: OfflineDataset, config: BCTrainConfig, out_dir: str | Path, progress: bool = True) -> LoopResult:
+def train_bc(
+    scene: Scene, dataset: OfflineDataset, config: BCTrainConfig, out_dir: str | Path, progress: bool = True
+) -> LoopResult:
     """Regress the dataset's actions on its states (the reward table's baseline)."""
     flat, normalizer = _prepare(scene, dataset)
     cfg = replace(config.bc, state_dim=scene.state_dim, action_dim=len(scene.action_dims))

@@ -1,0 +1,135 @@
+"""The hopper's model half: its episodes step like gymnasium's, the agent ends episodes on a fall,
+the shipped planner moves its plans in the direction each goal asks, the BC baseline hops, and
+the CLI refuses bad hopper input in one line. (The closed loop does not yet keep the hopper up:
+README, "The hopper model".)"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from dog_core.envs.episodes import HopperEpisodes
+from dog_core.evaluation.hopper import (
+    D4RL_HOPPER_EXPERT,
+    D4RL_HOPPER_RANDOM,
+    LEVEL_CHECKPOINTS,
+    normalized_return,
+    run_policy,
+)
+from dog_core.goals import parse_goal
+from dog_core.models.bc import load_bc
+from dog_core.models.executor import load_executor
+from dog_core.planning.agent import Agent, AgentConfig
+from dog_core.planning.guided import SamplerSettings, sample_plans
+from dog_core.planning.planner import DiffusionPlanner
+from dog_core.scenes import ASSETS, get_scene
+
+SCENE = get_scene("hopper")
+
+
+@pytest.fixture(scope="module")
+def planner() -> DiffusionPlanner:
+    return DiffusionPlanner.load(SCENE.checkpoint_dir)
+
+
+@pytest.fixture(scope="module")
+def executor():
+    return load_executor(SCENE.checkpoint_dir)
+
+
+def test_hopper_episodes_step_exactly_like_gymnasium():
+    env, ref = gym.make("Hopper-v5"), gym.make("Hopper-v5")
+    world = HopperEpisodes(env, [5, 6])
+    obs, _ = ref.reset(seed=6)
+    np.testing.assert_array_equal(world.observe()[1], obs.astype(np.float32))
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        a = rng.uniform(-1, 1, 3)
+        o, r, term, _, _ = ref.step(a)
+        r_w, term_w = world.step(1, a)
+        np.testing.assert_array_equal(world.observe()[1], o.astype(np.float32))
+        assert r_w == pytest.approx(r, abs=1e-12) and term_w == term
+        if term:
+            break
+    assert term, "random torques should make the hopper fall within 200 steps"
+
+
+def test_normalized_return_uses_d4rl_references():
+    np.testing.assert_allclose(normalized_return([D4RL_HOPPER_RANDOM, D4RL_HOPPER_EXPERT]), [0.0, 100.0])
+
+
+def test_shipped_hopper_checkpoint_is_small_and_names_its_dims(planner):
+    for directory in [ASSETS / "checkpoints" / LEVEL_CHECKPOINTS["medium-expert"]]:
+        for path in directory.iterdir():
+            assert path.stat().st_size < 10 * 1024 * 1024, path
+        assert {p.name for p in directory.iterdir()} >= {
+            "planner.safetensors",
+            "planner.json",
+            "executor.safetensors",
+            "executor.json",
+            "bc.safetensors",
+            "bc.json",
+        }, directory
+    assert planner.state_dims == SCENE.state_dims
+    assert planner.meta["dataset_id"] == "dog/hopper-medium-expert-v0"
+    assert planner.meta["dt"] == pytest.approx(0.008) and planner.stride == 1
+
+
+def test_agent_ends_an_episode_when_the_hopper_falls(planner):
+    class Flail:  # full torque one way: the hopper topples within a second
+        def act(self, state, waypoint):
+            return torch.tensor([[1.0, -1.0, 1.0]]).repeat(len(state), 1)
+
+    settings = SamplerSettings(samples=2, method="ddim", steps=2, scale=0.0)
+    agent = Agent(planner, Flail(), None, parse_goal("", SCENE.state_dims), settings, AgentConfig(max_steps=300))
+    out = agent.run(HopperEpisodes(gym.make("Hopper-v5"), [0, 1]))
+    assert out.terminated.all() and (out.done_step < 300).all()
+    for e, n in enumerate(out.done_step):
+        assert np.isfinite(out.states[e, n]).all() and np.isnan(out.states[e, n + 1 :]).all()
+        assert out.rewards[e, n:].sum() == 0.0
+
+
+def _plan_means(planner, spec: str, dim: str) -> float:
+    start = HopperEpisodes(gym.make("Hopper-v5"), [0]).observe()
+    settings = SamplerSettings(samples=32, method="ddim", steps=10, scale=0.1 if spec else 0.0)
+    plan = sample_plans(planner, parse_goal(spec, SCENE.state_dims), start, settings, seed=0)
+    return float(plan.plans[0, :, :, SCENE.dim_index(dim)].mean())
+
+
+def test_guided_plans_move_speed_the_way_the_goal_asks(planner):
+    # Measured from the standing start (32 plans, DDIM 10, scale 0.1): unguided 0.69 m/s,
+    # maximize 2.56, minimize 0.62. Height guidance does not yet move plans (README).
+    vx0 = _plan_means(planner, "", "vx")
+    fast, slow = _plan_means(planner, "maximize:vx", "vx"), _plan_means(planner, "minimize:vx", "vx")
+    assert fast > vx0 + 0.5 and fast > slow + 1.0, (vx0, fast, slow)
+
+
+def test_bc_baseline_stays_up_for_a_while():
+    policy = load_bc(SCENE.checkpoint_dir)
+    m = run_policy(policy, gym.make("Hopper-v5"), 2, max_steps=100)
+    assert (m["steps"] == 100).all() and (m["speed"] > 0.3).all()
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "dog_core", *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (("evaluate", "--scene", "hopper", "--scenario", "sideways"), "sideways"),
+        (("evaluate", "--scene", "hopper", "--goal", "maximize:speed"), "speed"),
+        (("evaluate", "--scene", "hopper", "--obstacle", "circle,cx=1,cy=1,r=1"), "--obstacle"),
+        (("rewards", "--levels", "expert-ish"), "expert-ish"),
+    ],
+)
+def test_cli_refuses_bad_hopper_input_in_one_line(args, needle):
+    r = _cli(*args)
+    assert r.returncode != 0
+    err = r.stderr.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and "Traceback" not in r.stderr, r.stderr

@@ -1,0 +1,64 @@
+"""The hopper scene of the playground over viser's websocket (no browser): the page gets the robot
+and a row of ghost poses; a preset re-plans the distribution the way its goal asks; Run hops the
+robot forward in physics and writes the rollout's .rrd; Reset puts it back at the start."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from viser_client import ViserTestClient, free_port
+
+from playground.app import Playground, PlaygroundConfig
+from playground.hopper_session import hopper_goal_spec
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    out = tmp_path_factory.mktemp("hopper_server")
+    playground = Playground(PlaygroundConfig(port=free_port(), scene="hopper", rollouts_dir=str(out / "rollouts")))
+    yield playground
+    playground.stop()
+
+
+def test_goal_spec_from_the_sliders():
+    assert hopper_goal_spec(1.0, 0.0) == "maximize:vx"
+    assert hopper_goal_spec(-0.5, 0.25) == "minimize:vx,w=0.5 ; maximize:z,w=0.25"
+    assert hopper_goal_spec(0.0, 0.0) == ""
+
+
+def test_presets_replan_and_run_hops_forward(app, tmp_path):
+    client = ViserTestClient(app.server.get_port())
+    try:
+        assert client.wait(lambda: len(app.sessions) == 1, 60)
+        (session,) = app.sessions.values()
+        assert session.worker.wait_idle(120)
+        assert client.wait(lambda: len(client.line_segments("/session/ghosts")) >= 1, 30), "no ghost poses drawn"
+        ghosts = client.line_segments("/session/ghosts")[-1]
+        assert ghosts.shape[0] % 4 == 0 and ghosts.shape[0] >= 4 * 4  # 4 capsules per ghost pose, several poses
+        assert client.position("/hopper/torso_geom") is not None
+
+        planned = {}
+        for preset, spec in (("faster", "maximize:vx"), ("slower", "minimize:vx")):
+            n = len(client.line_segments("/session/plans"))
+            client.set_gui("Preset", preset)
+            assert client.wait(lambda s=spec: session.goal_spec() == s, 20)
+            assert client.wait(lambda n=n: len(client.line_segments("/session/plans")) > n, 60)
+            assert session.worker.wait_idle(60)
+            planned[preset] = float(session.last_plan.plans[0, :, :, 5].mean())
+        assert planned["faster"] > planned["slower"] + 0.2, planned
+
+        client.set_gui("Preset", "faster")
+        assert client.wait(lambda: session.goal_spec() == "maximize:vx", 20) and session.worker.wait_idle(60)
+        client.press("Run")
+        assert client.wait(lambda: session.env_step >= 150 or not session.running, 120)
+        client.press("Pause")
+        assert client.wait(lambda: not session.running and session.recording.last_rollout_path is not None, 30)
+        assert session.x > 0.2, f"the hopper moved only {session.x:.2f} m in {session.env_step} steps"
+        assert client.wait(lambda: (client.position("/hopper/torso_geom") or (0,))[0] > 0.1, 10)
+        assert session.recording.last_rollout_path.stat().st_size > 0
+
+        client.press("Reset")
+        assert client.wait(lambda: session.env_step == 0 and abs(session.x) < 0.01, 20)
+        assert np.isfinite(session.state).all()
+    finally:
+        client.close()
