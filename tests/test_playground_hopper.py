@@ -38,7 +38,7 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
         assert client.position("/hopper/torso_geom") is not None
 
         planned = {}
-        for preset, spec in (("faster", "maximize:vx"), ("slower", "minimize:vx")):
+        for preset, spec in (("slower", "minimize:vx"), ("faster", "maximize:vx")):  # the page opens on faster
             n = len(client.line_segments("/session/plans"))
             client.set_gui("Preset", preset)
             assert client.wait(lambda s=spec: session.goal_spec() == s, 20)
