@@ -323,6 +323,7 @@ def _write_json(path: str | None, report: dict) -> None:
 def _hopper_settings(args: argparse.Namespace):
     from dog_core.planning.agent import AgentConfig
     from dog_core.planning.guided import SamplerSettings
+    from dog_core.scenes import get_scene
 
     settings = SamplerSettings(
         samples=args.samples, method=args.sample_method, steps=args.steps, grad_norm=args.grad_norm
@@ -331,6 +332,7 @@ def _hopper_settings(args: argparse.Namespace):
         replan_every=4 if args.replan_every is None else args.replan_every,
         max_steps=1000 if args.max_steps is None else args.max_steps,
         path_velocity=0.0 if args.path_velocity is None else args.path_velocity,
+        lookahead=get_scene("hopper").waypoint_lookahead,
     )
     return settings, agent_cfg
 

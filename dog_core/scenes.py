@@ -40,6 +40,8 @@ class Scene:
     """The planner's default k (env steps per plan step)."""
     executor_max_delta: int = 2
     """The executor's default T_a."""
+    waypoint_lookahead: int = 0
+    """Plan steps past the one due that the agent hands the executor (`AgentConfig.lookahead`)."""
     kinematic_positions: tuple[str, ...] | None = None
     """Position dims whose (q, vq) pair feeds the planner's kinematic residuals; None: every pair."""
     predict: str = "v"
@@ -104,14 +106,18 @@ HOPPER = Scene(
     dt=0.008,
     plan_horizon=32,
     plan_stride=1,
-    executor_max_delta=1,
+    executor_max_delta=4,
+    waypoint_lookahead=3,
     kinematic_positions=("z", "pitch", "thigh", "leg"),
     predict="x0",
     diffusion_steps=100,
     train_steps=(8_000, 10_000),
 )
-"""Locomotion plans look 32 env steps (0.26 s, about one hop) ahead at every env step and the
-executor is inverse dynamics (T_a = 1). The planner predicts x0 on a 100-step schedule, as
+"""Locomotion plans look 32 env steps (0.26 s, about one hop) ahead at every env step; the
+executor is inverse dynamics over T_a = 4 steps and is handed the plan state 4 steps ahead
+(lookahead 3): with T_a = 1 and the next plan state every closed-loop episode fell within ~200
+steps, because the plans' step-to-step jitter swamps a one-step change; with T_a = 4 and the
+state 4 steps ahead, 6 of 6 unguided episodes stood 300 steps (measured). The planner predicts x0 on a 100-step schedule, as
 Diffuser does for locomotion: a v-predicting model of the same size (trained 10,000 steps) left
 white noise on the velocity channels (planned vx jumped ~1.9 m/s per step against 0.035 in the
 data) and the inverse-dynamics executor, handed such waypoints, felled the hopper in ~120 steps. The foot's pair is left out of the kinematic residuals:

@@ -28,6 +28,7 @@ from dog_core.errors import DogError
 from dog_core.goals import parse_goal
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.recording import RerunRecorder, energy_colors
+from dog_core.scenes import HOPPER
 from playground.latest_wins import LatestWins
 from playground.session_recording import SessionRecording
 
@@ -330,7 +331,7 @@ class HopperSession:
                 raise DogError("no plan to follow yet")
             plan, planned_at = self._followed
             state = self.state.copy()
-        due = min(self.env_step - planned_at + 1, plan.shape[0] - 1)
+        due = min(self.env_step - planned_at + 1 + HOPPER.waypoint_lookahead, plan.shape[0] - 1)
         act = self.shared.executor.act(torch.from_numpy(state[None]), torch.from_numpy(plan[due][None])).numpy()[0]
         _, fell = self.world.step(0, act.astype(np.float64))
         with self.lock:

@@ -1,7 +1,6 @@
 """The hopper's model half: its episodes step like gymnasium's, the agent ends episodes on a fall,
 the shipped planner moves its plans in the direction each goal asks, the BC baseline hops, and
-the CLI refuses bad hopper input in one line. (The closed loop does not yet keep the hopper up:
-README, "The hopper model".)"""
+the closed loop keeps the hopper up, and the CLI refuses bad hopper input in one line."""
 
 from __future__ import annotations
 
@@ -17,7 +16,9 @@ from dog_core.envs.episodes import HopperEpisodes
 from dog_core.evaluation.hopper import (
     D4RL_HOPPER_EXPERT,
     D4RL_HOPPER_RANDOM,
+    HOPPER_SCENARIOS,
     LEVEL_CHECKPOINTS,
+    evaluate_hopper_scenario,
     normalized_return,
     run_policy,
 )
@@ -107,6 +108,17 @@ def test_guided_plans_move_speed_the_way_the_goal_asks(planner):
     vx0 = _plan_means(planner, "", "vx")
     fast, slow = _plan_means(planner, "maximize:vx", "vx"), _plan_means(planner, "minimize:vx", "vx")
     assert fast > vx0 + 0.5 and fast > slow + 1.0, (vx0, fast, slow)
+
+
+def test_closed_loop_keeps_the_hopper_up(planner, executor):
+    # The shipped planner + T_a = 4 executor, handed the plan state 4 steps ahead (the scene's
+    # lookahead): with the T_a = 1 executor and the next plan state, every episode fell by ~200 steps.
+    settings = SamplerSettings(samples=4, method="ddim", steps=10, scale=0.0)
+    cfg = AgentConfig(replan_every=4, max_steps=250, path_velocity=0.0, lookahead=SCENE.waypoint_lookahead)
+    res = evaluate_hopper_scenario(
+        planner, executor, gym.make("Hopper-v5"), HOPPER_SCENARIOS["unguided"], 3, settings, cfg
+    )
+    assert res.metrics["fall_rate"] <= 1 / 3 and res.metrics["speed_mean"] > 1.0, res.metrics
 
 
 def test_bc_baseline_stays_up_for_a_while():
