@@ -222,8 +222,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from dog_core.evaluation.scenarios import PAPER_START, Scenario, get_scenarios
     from dog_core.goals import parse_goal
     from dog_core.goals.terms import Reach
+    from dog_core.models.executor import load_executor
     from dog_core.planning.agent import AgentConfig
     from dog_core.planning.guided import SamplerSettings
+    from dog_core.planning.planner import DiffusionPlanner
     from dog_core.scenes import get_scene
     from dog_core.shapes import parse_shape
 
@@ -249,7 +251,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                 tx, ty = term.targets["x"], term.targets["y"]
                 if not layout.is_free_point(tx, ty):
                     raise DogError(f"target ({tx:g}, {ty:g}) of {term.to_spec()!r} is outside the maze's free space")
-    directory, planner, executor = _load_models(args, scene)
+    directory, hint = _checkpoint(args, scene)
+    planner = DiffusionPlanner.load(directory, hint=hint)
+    executor = load_executor(directory, hint=hint)
     settings = SamplerSettings(
         samples=args.samples, method=args.sample_method, steps=args.steps, grad_norm=args.grad_norm
     )  # the scale is each scenario's own unless --scale gives one for all
@@ -517,10 +521,14 @@ def _evaluate_one(planner, executor, layout, sc, method, start, settings, agent_
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from dog_core.bench import format_tables, run_bench, write_json
+    from dog_core.models.executor import load_executor
+    from dog_core.planning.planner import DiffusionPlanner
     from dog_core.scenes import get_scene
 
     scene = get_scene(args.scene)
-    directory, planner, executor = _load_models(args, scene)
+    directory, hint = _checkpoint(args, scene)
+    planner = DiffusionPlanner.load(directory, hint=hint)
+    executor = load_executor(directory, hint=hint)
     if args.threads:
         import torch
 

@@ -31,7 +31,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from dog_core.envs.hopper_pose import HopperPoser, plan_x
 from dog_core.errors import DogError
 from dog_core.models.checkpoint import code_version
 from dog_core.shapes import Box, Circle, Shape
@@ -323,6 +322,8 @@ class HopperRecorder(RerunRecorder):
     def __init__(
         self, path: str | Path, *, scene: str, checkpoint: str, model: mujoco.MjModel, dt: float, **kw
     ) -> None:
+        from dog_core.envs.hopper_pose import HopperPoser
+
         self.dt = float(dt)
         self.poser = HopperPoser(model)
         self._x: dict[str, tuple[float, float]] = {}  # episode -> (x, last vx)
@@ -380,7 +381,10 @@ class HopperRecorder(RerunRecorder):
         rr = _rr()
         with self._lock:
             x0 = self._x.get(episode, (0.0, None))[0]
-            x = plan_x(x0, plans, self.dt)
+            vx = plans[..., 5].astype(np.float64)
+            x = x0 + np.concatenate(
+                [np.zeros((len(plans), 1)), np.cumsum(0.5 * (vx[:, 1:] + vx[:, :-1]) * self.dt, axis=1)], axis=1
+            )
             torso = np.stack([x, np.zeros_like(x), plans[..., 0]], axis=-1).astype(np.float32)
             ghosts = self.poser.plan_segments(x0, plans[chosen], self.dt)
             self._at(step)

@@ -64,7 +64,13 @@ class Playground:
                 recording_name=name,
             )
 
-        recorder = _session_recorder(config, make_recorder)
+        recorder = None
+        if config.record:
+            try:
+                recorder = make_recorder(Path(config.record), f"playground session {time.strftime('%Y-%m-%d %H:%M')}")
+                print(f"recording the session to {config.record}")
+            except DogError as e:
+                print(f"warning: {e}; the playground runs without recording", file=sys.stderr)
         self.shared = Shared(
             layout=layout,
             planner=planner,
@@ -84,7 +90,7 @@ class Playground:
     def _init_hopper(self, config: PlaygroundConfig, scene, directory, hint: str) -> None:
         """The hopper scene: the robot and its ghost poses (playground/hopper_session.py)."""
         from dog_core.recording import HopperRecorder
-        from playground.hopper_session import HopperSession
+        from playground.hopper_session import HopperSession, HopperShared
 
         planner = DiffusionPlanner.load(directory, hint=hint)
         env = scene.make_env()
@@ -95,9 +101,14 @@ class Playground:
                 path, scene=scene.name, checkpoint=planner.checkpoint_id, model=model, dt=scene.dt, recording_name=name
             )
 
-        recorder = _session_recorder(config, make_recorder)
-        self.shared = Shared(
-            layout=None,
+        recorder = None
+        if config.record:
+            try:
+                recorder = make_recorder(Path(config.record), f"playground session {time.strftime('%Y-%m-%d %H:%M')}")
+                print(f"recording the session to {config.record}")
+            except DogError as e:
+                print(f"warning: {e}; the playground runs without recording", file=sys.stderr)
+        self.shared = HopperShared(
             planner=planner,
             executor=load_executor(directory, hint=hint),
             plan_lock=threading.Lock(),
@@ -150,19 +161,6 @@ class Playground:
         if self.shared.recorder is not None:
             self.shared.recorder.close()
         self.server.stop()
-
-
-def _session_recorder(config: PlaygroundConfig, make_recorder) -> RerunRecorder | None:
-    """The server-wide `--record` file, or None (with a warning if it cannot be opened)."""
-    if not config.record:
-        return None
-    try:
-        recorder = make_recorder(Path(config.record), f"playground session {time.strftime('%Y-%m-%d %H:%M')}")
-    except DogError as e:
-        print(f"warning: {e}; the playground runs without recording", file=sys.stderr)
-        return None
-    print(f"recording the session to {config.record}")
-    return recorder
 
 
 def _interrupt(signum, frame):  # SIGTERM ends the server like Ctrl-C: files flushed, then exit

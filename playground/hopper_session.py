@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
 
 import gymnasium as gym
 import mujoco
@@ -20,14 +23,13 @@ import trimesh
 import viser
 
 from dog_core.envs.episodes import HopperEpisodes
-from dog_core.envs.hopper_pose import HopperPoser, plan_x
+from dog_core.envs.hopper_pose import HopperPoser
 from dog_core.errors import DogError
 from dog_core.goals import parse_goal
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
-from dog_core.recording import energy_colors
+from dog_core.recording import RerunRecorder, energy_colors
 from dog_core.scenes import HOPPER
 from playground.latest_wins import LatestWins
-from playground.session import Shared
 from playground.session_recording import SessionRecording
 
 HOPPER_PRESETS: dict[str, tuple[float, float]] = {
@@ -52,10 +54,23 @@ def hopper_goal_spec(speed: float, height: float) -> str:
     return " ; ".join(terms)
 
 
+@dataclass
+class HopperShared:
+    """What every hopper tab uses: the model (loaded once) and recording."""
+
+    planner: object
+    executor: object
+    plan_lock: threading.Lock
+    make_recorder: Callable[[Path, str], RerunRecorder]
+    rollouts_dir: Path
+    recordings_dir: Path
+    recorder: RerunRecorder | None = None
+
+
 class HopperSession:
     """Everything one client sees and does in the hopper scene."""
 
-    def __init__(self, client: viser.ClientHandle, shared: Shared) -> None:
+    def __init__(self, client: viser.ClientHandle, shared: HopperShared) -> None:
         self.client, self.shared = client, shared
         self.dims = shared.planner.state_dims
         self.env = gym.make("Hopper-v5")
@@ -218,7 +233,10 @@ class HopperSession:
         ghosts = self.poser.plan_segments(x0, plans[plan.chosen[0]], self.dt, every=4)
         sc = self.client.scene
         sc.add_line_segments("/session/ghosts", ghosts.reshape(-1, 2, 3), GHOST_RGB, thickness=0.02)
-        x = plan_x(x0, plans, self.dt)
+        vx = plans[..., 5].astype(np.float64)
+        x = x0 + np.concatenate(
+            [np.zeros((len(plans), 1)), np.cumsum(0.5 * (vx[:, 1:] + vx[:, :-1]) * self.dt, axis=1)], 1
+        )
         torso = np.stack([x, np.full_like(x, 0.3), plans[..., 0]], axis=-1).astype(np.float32)
         seg = np.stack([torso[:, :-1], torso[:, 1:]], axis=2).reshape(-1, 2, 3)
         cols = np.repeat(energy_colors(energy)[:, None, :], plans.shape[1] - 1, axis=1).reshape(-1, 3)

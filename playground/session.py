@@ -51,7 +51,6 @@ class Shared:
     """What every session uses: the layout, planner and executor (loaded once), and recording."""
 
     layout: object
-    """The maze layout; None for scenes without one (the hopper)."""
     planner: object
     executor: object
     plan_lock: threading.Lock

@@ -12,14 +12,6 @@ import mujoco
 import numpy as np
 
 
-def plan_x(x0: float, plans: np.ndarray, dt: float) -> np.ndarray:
-    """[..., H] forward positions of plans [..., H, D]: x0 plus the planned vx (dim 5) integrated
-    by the trapezoid rule at `dt` seconds per plan step."""
-    vx = plans[..., 5].astype(np.float64)
-    steps = np.cumsum(0.5 * (vx[..., 1:] + vx[..., :-1]) * dt, axis=-1)
-    return x0 + np.concatenate([np.zeros((*vx.shape[:-1], 1)), steps], axis=-1)
-
-
 class HopperPoser:
     """Capsule segments of the hopper model for any (x, state) pose."""
 
@@ -44,7 +36,8 @@ class HopperPoser:
     def plan_segments(self, x0: float, plan: np.ndarray, dt: float, every: int = 4) -> np.ndarray:
         """[P, G, 2, 3]: ghost poses of plan [H, D] (every `every`-th step after the start), with x
         integrated from the planned vx (dim 5) at `dt` seconds per plan step."""
-        x = plan_x(x0, plan, dt)
+        vx = plan[:, 5].astype(np.float64)
+        x = x0 + np.concatenate([[0.0], np.cumsum(0.5 * (vx[1:] + vx[:-1]) * dt)])
         steps = range(every, len(plan), every)
         return (
             np.stack([self.segments(float(x[k]), plan[k]) for k in steps])
