@@ -60,6 +60,19 @@ def default_configs(samples: int) -> list[BenchConfig]:
             "ddim3-x0", replace(s, method="ddim", steps=3, scale=0.15, through_model=False), note="DDIM 3, x0_hat grad"
         ),
         BenchConfig(
+            "warm-ddim10",
+            replace(s, method="ddim", steps=10, scale=0.1, warm_fraction=0.5),
+            warm_start=True,
+            note="warm start (evaluate's default): last plans shifted, re-noised to 50% of the schedule, "
+            "5 DDIM steps through the model",
+        ),
+        BenchConfig(
+            "warm-ddim10-f0.2",
+            replace(s, method="ddim", steps=10, scale=0.1, warm_fraction=0.2),
+            warm_start=True,
+            note="warm start re-noised to 20% of the schedule: 2 DDIM steps through the model",
+        ),
+        BenchConfig(
             "warm-ddim10-x0",
             replace(s, method="ddim", steps=10, scale=0.1, through_model=False, warm_fraction=0.3),
             warm_start=True,
@@ -233,7 +246,9 @@ def run_bench(
             lat = replan_latencies(planner, executor, cfg, n_replans)
             res = BenchResult(cfg.name, cfg.note, lat, episodes=n_ep)
             for name in ("to-destination", "zero-shot"):
-                settings = replace(cfg.settings, samples=8)
+                # a configuration's scale is for a scenario measured at 0.1; zero-shot's is 0.3
+                scale = cfg.settings.scale * SCENARIOS[name].scale / 0.1
+                settings = replace(cfg.settings, samples=8, scale=scale)
                 agent_cfg = AgentConfig(replan_every=12, max_steps=max_steps, warm_start=cfg.warm_start)
                 t1 = time.perf_counter()
                 out = evaluate_scenario(

@@ -257,6 +257,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     settings = SamplerSettings(
         samples=args.samples, method=args.sample_method, steps=args.steps, grad_norm=args.grad_norm
     )  # the scale is each scenario's own unless --scale gives one for all
+    settings = _with_warm_fraction(settings, args)
     blend = {} if args.path_velocity is None else {"path_velocity": args.path_velocity}
     agent_cfg = AgentConfig(replan_every=args.replan_every, max_steps=args.max_steps, **blend)
     recorder = _open_recorder(args.record, scene, planner, layout) if args.record else None
@@ -265,9 +266,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         for sc in scenarios:
             for method in methods:
                 scaled = replace(settings, scale=sc.scale if args.scale is None else args.scale)
-                results.append(
-                    _evaluate_one(planner, executor, layout, sc, method, start, scaled, agent_cfg, args, recorder)
-                )
+                warm = sc.warm_start if args.warm_start is None else args.warm_start
+                ahead = sc.lookahead if args.lookahead is None else args.lookahead
+                cfg = replace(agent_cfg, warm_start=warm, lookahead=ahead)
+                results.append(_evaluate_one(planner, executor, layout, sc, method, start, scaled, cfg, args, recorder))
                 report.setdefault(sc.name, {})[method] = results[-1].metrics
     finally:
         if recorder is not None:
@@ -277,7 +279,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         "scene": scene.name,
         "checkpoint": str(directory),
         "settings": settings.__dict__,  # each scenario's "guidance_scale" is in its metrics
-        "agent": agent_cfg.__dict__,
+        "agent": agent_cfg.__dict__,  # each scenario's "warm_start" is in its metrics
         "seed": args.seed,
         "scenarios": report,
     }
@@ -320,6 +322,17 @@ def _write_json(path: str | None, report: dict) -> None:
         raise DogError(f"cannot write {path}: {e.strerror}") from None
 
 
+def _with_warm_fraction(settings, args: argparse.Namespace):
+    from dataclasses import replace
+
+    fraction = getattr(args, "warm_fraction", None)
+    if fraction is None:
+        return settings
+    if not 0.0 < fraction <= 1.0:
+        raise DogError(f"--warm-fraction must be in (0, 1], got {fraction}")
+    return replace(settings, warm_fraction=fraction)
+
+
 def _hopper_settings(args: argparse.Namespace):
     from dog_core.planning.agent import AgentConfig
     from dog_core.planning.guided import SamplerSettings
@@ -328,11 +341,15 @@ def _hopper_settings(args: argparse.Namespace):
     settings = SamplerSettings(
         samples=args.samples, method=args.sample_method, steps=args.steps, grad_norm=args.grad_norm
     )
+    settings = _with_warm_fraction(settings, args)
     agent_cfg = AgentConfig(
+        warm_start=bool(getattr(args, "warm_start", None)),  # the hopper replans cold unless asked
         replan_every=4 if args.replan_every is None else args.replan_every,
         max_steps=1000 if args.max_steps is None else args.max_steps,
         path_velocity=0.0 if args.path_velocity is None else args.path_velocity,
-        lookahead=get_scene("hopper").waypoint_lookahead,
+        lookahead=get_scene("hopper").waypoint_lookahead
+        if getattr(args, "lookahead", None) is None
+        else args.lookahead,
     )
     return settings, agent_cfg
 
@@ -654,6 +671,23 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="share of each waypoint's velocity implied by the plan's positions, 0..1 (0: the plan's own; "
         "default: AgentConfig's)",
+    )
+    ev.add_argument(
+        "--warm-start",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="replan from the last plans shifted, re-noised to --warm-fraction of the schedule (default: each "
+        "maze scenario's own, on but for move-faraway; off for the hopper)",
+    )
+    ev.add_argument(
+        "--lookahead",
+        type=int,
+        default=None,
+        help="plan steps past the one due that each waypoint is taken from (default: the maze scenario's own, 0 "
+        "but for move-faraway's 1; the hopper's scene value)",
+    )
+    ev.add_argument(
+        "--warm-fraction", type=float, default=None, help="share of the schedule a warm start re-noises to (0.5)"
     )
     ev.add_argument("--checkpoint", default=None)
     ev.add_argument("--json", default=None)

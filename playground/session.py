@@ -23,7 +23,7 @@ from dog_core.envs.point_maze import PARTICLE_RADIUS, PointMazeEnv
 from dog_core.errors import DogError
 from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
 from dog_core.models.executor import PDController
-from dog_core.planning.agent import AgentConfig, shift_plans
+from dog_core.planning.agent import AgentConfig, anchor_plans, shift_plans
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.planning.waypoints import position_velocity_pairs, with_path_velocities
 from dog_core.recording import RerunRecorder, energy_colors
@@ -38,8 +38,9 @@ DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.1
 100 ms that keeps the paper-faithful reference's success (README, "Interactive-rate
 replanning"), so the default is the quickest one that stays close on to-destination (DDIM 10,
 gradient through the model, ~650 ms for 64 plans); the panel offers the fast ones."""
-DEFAULT_WARM = False
-"""Warm-started replans measured worse than cold ones in closed loop (bench): off by default."""
+DEFAULT_WARM = AgentConfig.warm_start
+"""While running, replans start from the last plans, as the headless agent's do: with DDIM 10
+through the model that keeps the ball on the route it chose (README, zero-shot and hybrid)."""
 PRESETS = {name: s.goal for name, s in SCENARIOS.items()}
 DT = 0.01
 REACHED = 0.5
@@ -276,7 +277,8 @@ class Session:
         name = self.preset.value
         if name in PRESETS:
             rows = gr.rows_from_spec(PRESETS[name], self.dims)
-            self.scale.value = SCENARIOS[name].scale  # the scale the scenario is measured with
+            self.scale.value = SCENARIOS[name].scale  # the scale and warm starts it is measured with
+            self.warm.value = SCENARIOS[name].warm_start
             self._edit_rows(lambda _: rows)
             self.preset.value = name
 
@@ -373,7 +375,7 @@ class Session:
         with self.lock:
             goal = gr.build_goal(self.rows, self.dims)
             state, step = self.state.copy(), self.env_step
-        plan = self._plan(goal, state, step, self._warm_init(goal, step))
+        plan = self._plan(goal, state, step, self._warm_init(goal, state, step))
         c = int(plan.chosen[0])
         with self.lock:
             self._followed = (with_path_velocities(plan.best()[0], *self._pairs, PATH_VELOCITY), step)
@@ -382,9 +384,10 @@ class Session:
         if not self.closed:  # a plan that finishes after its tab closed has no page to go to
             self._draw_plan(plan)
 
-    def _warm_init(self, goal, step: int) -> np.ndarray | None:
-        """While running with warm starts on: the last plans shifted by the steps since, if they
-        were made for this goal and sample count (a new goal or setting starts cold)."""
+    def _warm_init(self, goal, state: np.ndarray, step: int) -> np.ndarray | None:
+        """While running with warm starts on: the last plans shifted by the steps since and moved
+        onto the ball, if they were made for this goal and sample count (a new goal or setting
+        starts cold)."""
         last, since = self.last_plan, self._last_plan_key
         if not (self.running and self.warm.value and last is not None and since is not None):
             return None
@@ -392,7 +395,8 @@ class Session:
         if spec != goal.to_spec() or samples != int(self.samples.value):
             return None
         planner = self.shared.planner
-        return shift_plans(last.plans, (step - planned_at) / planner.stride, *self._pairs)
+        shifted = shift_plans(last.plans, (step - planned_at) / planner.stride, *self._pairs)
+        return anchor_plans(shifted, state[None].astype(np.float32), self._pairs[0])
 
     def _plan(self, goal, state, step: int, init: np.ndarray | None = None) -> Plan:
         history = torch.from_numpy(np.array(self.history, dtype=np.float32)) if goal.needs_history else None

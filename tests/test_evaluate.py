@@ -62,6 +62,7 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
     assert m["episodes"] == 3 and "rank" in report["scenarios"]["hybrid"]
     assert m["guidance_scale"] == SCENARIOS["hybrid"].scale  # no --scale: the scenario's own
     assert report["scenarios"]["hybrid"]["rank"]["guidance_scale"] == 0.0  # sample-and-rank: unguided
+    assert m["warm_start"] is SCENARIOS["hybrid"].warm_start is True  # no --warm-start: the scenario's own
     data = np.load(out_npz)
     states = data["hybrid/guided/states"]
     assert states.shape == (3, 61, 4) and list(data["dims"]) == ["x", "y", "vx", "vy"]
@@ -80,6 +81,7 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
         (["--obstacle", "circle,cx=3"], "missing"),
         (["--goal", "reach:x=5,y=5", "--start", "0", "0"], "inside a wall"),
         (["--episodes", "0"], "--episodes must be >= 1"),
+        (["--warm-fraction", "1.5"], "--warm-fraction must be in (0, 1]"),
     ],
 )
 def test_evaluate_refuses_bad_input(args, message):
@@ -101,3 +103,18 @@ def test_all_scenarios_are_defined():
         "zero-shot",
         "hybrid",
     ]
+
+
+def test_warm_start_and_lookahead_flags_override_each_scenarios_own(tmp_path):
+    out = tmp_path / "r.json"
+    common = ("--episodes", "1", "--max-steps", "30", "--samples", "2", "--steps", "3", "--json", str(out))
+    r = run_cli("--scenario", "move-faraway", *common)
+    assert r.returncode == 0, r.stderr
+    m = json.loads(out.read_text())["scenarios"]["move-faraway"]["guided"]
+    assert m["warm_start"] is False and m["lookahead"] == SCENARIOS["move-faraway"].lookahead == 1
+    r = run_cli("--scenario", "move-faraway", "--warm-start", "--warm-fraction", "0.2", "--lookahead", "0", *common)
+    assert r.returncode == 0, r.stderr
+    report = json.loads(out.read_text())
+    assert report["scenarios"]["move-faraway"]["guided"]["warm_start"] is True
+    assert report["scenarios"]["move-faraway"]["guided"]["lookahead"] == 0
+    assert report["settings"]["warm_fraction"] == 0.2

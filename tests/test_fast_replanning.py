@@ -40,7 +40,7 @@ def test_warm_start_runs_only_the_late_steps_and_keeps_the_plans(planner):
         n_warm = len(calls) - n_cold
     finally:
         handle.remove()
-    assert n_cold == 10 and n_warm == 3  # warm_fraction 0.3 of the schedule: 3 of 10 DDIM steps
+    assert n_cold == 10 and n_warm == 5  # warm_fraction 0.5 of the schedule: 5 of 10 DDIM steps
     other = sample_plans(planner, goal, start, cold_settings, seed=1)
     warm_gap = np.abs(warm.plans[..., :2] - cold.plans[..., :2]).mean()
     cold_gap = np.abs(other.plans[..., :2] - cold.plans[..., :2]).mean()

@@ -87,7 +87,9 @@ def test_agent_ends_an_episode_when_the_hopper_falls(planner):
             return torch.tensor([[1.0, -1.0, 1.0]]).repeat(len(state), 1)
 
     settings = SamplerSettings(samples=2, method="ddim", steps=2, scale=0.0)
-    agent = Agent(planner, Flail(), None, parse_goal("", SCENE.state_dims), settings, AgentConfig(max_steps=300))
+    agent = Agent(
+        planner, Flail(), None, parse_goal("", SCENE.state_dims), settings, AgentConfig(max_steps=300, warm_start=False)
+    )
     out = agent.run(HopperEpisodes(gym.make("Hopper-v5"), [0, 1]))
     assert out.terminated.all() and (out.done_step < 300).all()
     for e, n in enumerate(out.done_step):
@@ -114,7 +116,9 @@ def test_closed_loop_keeps_the_hopper_up(planner, executor):
     # The shipped planner + T_a = 4 executor, handed the plan state 4 steps ahead (the scene's
     # lookahead): with the T_a = 1 executor and the next plan state, every episode fell by ~200 steps.
     settings = SamplerSettings(samples=4, method="ddim", steps=10, scale=0.0)
-    cfg = AgentConfig(replan_every=4, max_steps=250, path_velocity=0.0, lookahead=SCENE.waypoint_lookahead)
+    cfg = AgentConfig(
+        replan_every=4, max_steps=250, warm_start=False, path_velocity=0.0, lookahead=SCENE.waypoint_lookahead
+    )
     res = evaluate_hopper_scenario(
         planner, executor, gym.make("Hopper-v5"), HOPPER_SCENARIOS["unguided"], 3, settings, cfg
     )

@@ -101,6 +101,8 @@ def evaluate_scenario(
         "plan_latency_ms_p95": float(np.percentile(lat, 95)) if len(lat) else None,
         "plans_per_call": episodes * settings.samples,
         "guidance_scale": settings.scale,
+        "warm_start": agent_config.warm_start,
+        "lookahead": agent_config.lookahead,
     }
     ok = scenario.succeeded(final)
     if ok is not None:

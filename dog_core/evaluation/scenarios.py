@@ -34,6 +34,17 @@ class Scenario:
     """Guidance scale it is measured with unless `--scale` says otherwise. Goals that a plan can
     satisfy (reach a point, avoid a region) need only a nudge; goals with no optimum inside the
     data (go fast, go slow, go right-bottom) need a stronger push to move the distribution."""
+    warm_start: bool = True
+    """Whether it is measured with warm-started replans (`AgentConfig.warm_start`) unless
+    `--warm-start`/`--no-warm-start` says otherwise. Off for move-faraway: a warm plan carries
+    the last replan's push towards speed into the next, and plans pushed past the data's speeds
+    are ones the executor cannot follow (path 0.83x unguided warm against 1.49x cold); and off
+    for unintentional, the unguided baseline that move-faraway and stay-close are compared with."""
+    lookahead: int = 0
+    """Plan steps past the one due that the waypoint is taken from (`AgentConfig.lookahead`)
+    unless `--lookahead` says otherwise. 1 for move-faraway: a waypoint further along a fast plan
+    pushes the ball harder (path 1.54x unguided against 1.49x at 0, 50 episodes each); 0 for the
+    rest, where it cut corners (zero-shot contact 9% at 1 against 2% at 0)."""
 
     def succeeded(self, final_xy: np.ndarray) -> np.ndarray | None:
         """Per-episode success from final positions [E, 2], or None where the scenario has no test."""
@@ -61,7 +72,7 @@ HYBRID_FIRE = "circle,cx=4,cy=4,r=0.6"
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
-        Scenario("unintentional", "", success="none: the unguided plan distribution"),
+        Scenario("unintentional", "", success="none: the unguided plan distribution", warm_start=False),
         Scenario(
             "to-destination",
             "reach:x=5,y=5,at=any",
@@ -70,7 +81,14 @@ SCENARIOS: dict[str, Scenario] = {
             stop_on_success=True,
         ),
         Scenario("stay-close", "speed:sign=1", success="none: compare path length with unintentional", scale=0.3),
-        Scenario("move-faraway", "speed:sign=-1", success="none: compare path length with unintentional", scale=0.3),
+        Scenario(
+            "move-faraway",
+            "speed:sign=-1",
+            success="none: compare path length with unintentional",
+            scale=0.3,
+            warm_start=False,
+            lookahead=1,
+        ),
         Scenario(
             "direction",
             "direction:dx=1,dy=-1,at=mean",
@@ -96,6 +114,7 @@ SCENARIOS: dict[str, Scenario] = {
             target=(5.0, 3.0),
             success="distance to (5, 3), behind impassable cells, < 0.5 without touching them",
             stop_on_success=True,
+            scale=0.3,
         ),
         Scenario(
             "hybrid",

@@ -34,9 +34,11 @@ class AgentConfig:
     """Plan steps past the one due that the waypoint is taken from. 0: the next plan state,
     1..k env steps ahead, which is the range of Δ the executor was trained on (T_a = k)."""
     max_steps: int = 300
-    warm_start: bool = False
-    """Replan from the last plans shifted by the steps that passed and partly re-noised
-    (`SamplerSettings.warm_fraction`), instead of from pure noise. A new goal always starts cold."""
+    warm_start: bool = True
+    """Replan from the last plans shifted by the steps that passed, moved onto the agent and partly
+    re-noised (`SamplerSettings.warm_fraction`), instead of from pure noise. A new goal always
+    starts cold. It keeps the agent on the route it chose: cold replans every 12 steps flip
+    between going round an obstacle one way or the other (zero-shot 77% -> 93-97% warm)."""
     path_velocity: float = 0.5
     """How much of each waypoint's velocity is the one the plan's positions imply rather than the
     plan's own velocity channels (0: the plan as sampled; see `dog_core.planning.waypoints`)."""

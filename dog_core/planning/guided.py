@@ -45,7 +45,7 @@ class SamplerSettings:
     """Gradient steps per reverse step."""
     through_model: bool = True
     """False: the cheap variant, gradient of g on x0_hat without back-propagating through the network."""
-    warm_fraction: float = 0.3
+    warm_fraction: float = 0.5
     """With a warm start (`init` plans): re-noise them to this fraction of the schedule and run
     only the reverse steps from there."""
 

@@ -1,0 +1,31 @@
+"""The benchmark scripts under benchmarks/ run end to end on a tiny setting and report what they claim."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_guidance_options_tiny_reports_each_variant_and_guidance_helps(tmp_path):
+    out = tmp_path / "options.json"
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "guidance_options.py"), "--tiny", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = {r["variant"]: r for r in json.loads(out.read_text())["rows"]}
+    assert len(rows) == 3 and "| unguided (scale 0) |" in proc.stdout
+    for row in rows.values():
+        assert set(row["scenarios"]) == {"to-destination", "zero-shot", "hybrid"}
+        for cell in row["scenarios"].values():
+            assert 0.0 <= cell["plans_ok"] <= 1.0 and cell["p50_ms"] > 0
+        assert 0.0 <= row["closed_loop_zero_shot"]["success"] <= 1.0
+    guided = rows["base: ddim 10, unit, through model"]["scenarios"]["to-destination"]["plans_ok"]
+    unguided = rows["unguided (scale 0)"]["scenarios"]["to-destination"]["plans_ok"]
+    assert guided >= unguided + 0.3, (guided, unguided)  # 16 plans from the centre towards (5, 5)
