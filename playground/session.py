@@ -37,7 +37,8 @@ DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.1
 """The Sampler panel's initial values. `python -m dog_core bench` found no configuration under
 100 ms that keeps the paper-faithful reference's success (README, "Interactive-rate
 replanning"), so the default is the quickest one that stays close on to-destination (DDIM 10,
-gradient through the model, ~650 ms for 64 plans); the panel offers the fast ones."""
+gradient through the model, ~650-820 ms for 64 plans cold, about half that for warm replans
+while running); the panel offers the fast ones."""
 DEFAULT_WARM = AgentConfig.warm_start
 """While running, replans start from the last plans, as the headless agent's do: with DDIM 10
 through the model that keeps the ball on the route it chose (README, zero-shot and hybrid)."""
