@@ -117,7 +117,10 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
 
         assert wait_for(passes_target, 120), "the chosen plan never bent to the new target"
         assert session.worker.wait_idle(120)
-        assert f"x={x:.3g}" in session.spec_text.value
+        # The click handler sets the rows first and the Spec text after them (its relabels go over
+        # the websocket in between), and the old plan from (3, 3) can pass a target near the start:
+        # wait for the text rather than read it the moment the rows change.
+        assert wait_for(lambda: f"x={x:.3g}" in session.spec_text.value, 30), session.spec_text.value
         # A bad spec typed into the text box is refused and nothing is lost.
         rows_before = list(session.rows)
         session.spec_text.value = "reach:x=oops"
