@@ -23,7 +23,7 @@ from dog_core.envs.point_maze import PARTICLE_RADIUS, PointMazeEnv
 from dog_core.errors import DogError
 from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
 from dog_core.models.executor import PDController
-from dog_core.planning.agent import AgentConfig, anchor_plans, shift_plans
+from dog_core.planning.agent import AgentConfig, warm_start_plans
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.planning.waypoints import position_velocity_pairs, with_path_velocities
 from dog_core.recording import RerunRecorder, energy_colors
@@ -396,8 +396,9 @@ class Session:
         if spec != goal.to_spec() or samples != int(self.samples.value):
             return None
         planner = self.shared.planner
-        shifted = shift_plans(last.plans, (step - planned_at) / planner.stride, *self._pairs)
-        return anchor_plans(shifted, state[None].astype(np.float32), self._pairs[0])
+        return warm_start_plans(
+            last.plans, step - planned_at, planner.stride, state[None].astype(np.float32), *self._pairs
+        )
 
     def _plan(self, goal, state, step: int, init: np.ndarray | None = None) -> Plan:
         history = torch.from_numpy(np.array(self.history, dtype=np.float32)) if goal.needs_history else None

@@ -105,6 +105,15 @@ def anchor_plans(
     return out
 
 
+def warm_start_plans(
+    plans: np.ndarray, env_steps: int, stride: int, states: np.ndarray, pairs: tuple, step_seconds: float
+) -> np.ndarray:
+    """The last plans [E, N, H, D] made ready to warm-start the next replan: advanced by the
+    `env_steps` that passed (plan steps of `stride` env steps) and moved onto `states` [E, D]."""
+    shifted = shift_plans(plans, env_steps / stride, pairs, step_seconds)
+    return anchor_plans(shifted, states, pairs)
+
+
 class Agent:
     """Plans with a guided diffusion planner and acts with an executor, for E episodes at once."""
 
@@ -184,8 +193,7 @@ class Agent:
                         history = torch.from_numpy(np.nan_to_num(states[:, : t + 1]))
                     init = None
                     if cfg.warm_start and last_plan is not None and not self._goal_changed:
-                        init = shift_plans(last_plan.plans, (t - plan_start) / self.planner.stride, *pairs)
-                        init = anchor_plans(init, now, pairs[0])
+                        init = warm_start_plans(last_plan.plans, t - plan_start, self.planner.stride, now, *pairs)
                     plan = sample_plans(
                         self.planner, self.goal, now, self.settings, seed=seed + t, history=history, init=init
                     )
