@@ -16,7 +16,13 @@ def main() -> int:
     parser.add_argument("--record", default=None, metavar="PATH.rrd", help="record the whole session to a rerun file")
     parser.add_argument("--rollouts-dir", default="rollouts", help="where every UI rollout is written (%(default)s)")
     parser.add_argument("--recordings-dir", default="recordings", help="where the Record toggle writes (%(default)s)")
+    parser.add_argument(
+        "--threads", type=int, default=None, help="torch threads for planning (default: torch's, one per core)"
+    )
     args = parser.parse_args()
+    if args.threads is not None and args.threads < 1:
+        print(f"error: --threads must be >= 1, got {args.threads}", file=sys.stderr)
+        return 2
     from dog_core.errors import DogError
     from dog_core.scenes import SCENES
     from playground.app import PlaygroundConfig, run
@@ -40,6 +46,7 @@ def main() -> int:
                 record=args.record,
                 rollouts_dir=args.rollouts_dir,
                 recordings_dir=args.recordings_dir,
+                threads=args.threads,
             )
         )
     except DogError as e:

@@ -1,11 +1,18 @@
 """Click-to-lines latency of the playground in a real browser, and the server's peak memory.
 
-    python benchmarks/playground_latency.py [--clicks 30] [--port 8091] [--json OUT] [--screenshot PNG]
+    python benchmarks/playground_latency.py [--clicks 30] [--port 8091] [--json OUT] [--screenshot PNG] [--threads N]
 
 Starts `python launch.py` as its own process, drives Debian's chromium through playwright, clicks
 the floor `--clicks` times (each an accepted new target, seconds apart) and times each click from
 the mouse event to the first websocket frame that carries the redrawn plan lines
-(`/session/plans`) into the page. Then reads the server process's peak resident memory (VmHWM).
+(`/session/plans`) into the page (the session's cheap preview, if it draws one), and to the
+frame that carries the final plan's status line ("plan: N ms"). Then reads the server process's
+peak resident memory (VmHWM).
+
+`--no-browser` times the server's own part instead, in this process: a floor click handed to
+the session (as viser hands it over) to the moment the first plan lines, and the final ones,
+are drawn; the difference from the browser's numbers is the page's share (the websocket, and a
+software-rendered page sharing the CPU).
 """
 
 from __future__ import annotations
@@ -45,13 +52,19 @@ def main() -> None:
     parser.add_argument("--port", type=int, default=8091)
     parser.add_argument("--json", default=None)
     parser.add_argument("--screenshot", default=None, help="save the page after the clicks (the README's image)")
+    parser.add_argument("--threads", type=int, default=None, help="launch.py --threads (torch threads for planning)")
+    parser.add_argument("--no-browser", action="store_true", help="time the server's part only, in this process")
     args = parser.parse_args()
+    if args.no_browser:
+        server_side(args)
+        return
     from playwright.sync_api import sync_playwright
 
     root = Path(__file__).resolve().parents[1]
     tmp = Path("/tmp") / f"dog_latency_{args.port}"
     server = subprocess.Popen(
-        [sys.executable, "launch.py", "--port", str(args.port), "--rollouts-dir", str(tmp / "rollouts")],
+        [sys.executable, "launch.py", "--port", str(args.port), "--rollouts-dir", str(tmp / "rollouts")]
+        + ([] if args.threads is None else ["--threads", str(args.threads)]),
         cwd=root,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -62,12 +75,13 @@ def main() -> None:
             if "DOG playground on" in line:
                 break
         frames: list[float] = []
+        finals: list[float] = []
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=shutil.which("chromium"), args=FLAGS)
             page = browser.new_page(viewport={"width": 1200, "height": 800})
 
             def on_ws(ws):
-                ws.on("framereceived", lambda payload: _seen(payload, frames))
+                ws.on("framereceived", lambda payload: _seen(payload, frames, finals))
 
             page.on("websocket", on_ws)
             page.goto(f"http://127.0.0.1:{args.port}")
@@ -77,16 +91,18 @@ def main() -> None:
             page.wait_for_timeout(3000)
             box = page.locator("canvas").first.bounding_box()
             rng = np.random.default_rng(0)
-            latencies = []
+            latencies, final_latencies = [], []
             for _ in range(args.clicks):
                 u, v = rng.uniform(0.38, 0.62), rng.uniform(0.35, 0.65)
-                n_before = len(frames)
+                n_before, f_before = len(frames), len(finals)
                 t0 = time.perf_counter()
                 page.mouse.click(box["x"] + box["width"] * u, box["y"] + box["height"] * v)
-                while len(frames) == n_before and time.perf_counter() - t0 < 10:
+                while len(finals) == f_before and time.perf_counter() - t0 < 10:
                     page.wait_for_timeout(2)
                 if len(frames) > n_before:
                     latencies.append(1000 * (frames[n_before] - t0))
+                if len(finals) > f_before:
+                    final_latencies.append(1000 * (finals[f_before] - t0))
                 page.wait_for_timeout(1500)  # let the worker go idle between clicks
             if args.screenshot:
                 page.mouse.click(box["x"] + box["width"] * 0.6, box["y"] + box["height"] * 0.42)
@@ -97,24 +113,103 @@ def main() -> None:
     finally:
         server.terminate()
         server.wait(timeout=30)
-    lat = np.array(latencies)
+    lat, final = np.array(latencies), np.array(final_latencies)
     report = {
         "clicks": args.clicks,
         "answered": len(lat),
         "p50_ms": float(np.percentile(lat, 50)),
         "p95_ms": float(np.percentile(lat, 95)),
+        "final_answered": len(final),
+        "final_p50_ms": float(np.percentile(final, 50)) if len(final) else None,
+        "final_p95_ms": float(np.percentile(final, 95)) if len(final) else None,
         "server_peak_rss_mb": rss,
     }
     print(
-        f"click -> plan lines in the browser: p50 {report['p50_ms']:.0f} ms, p95 {report['p95_ms']:.0f} ms "
+        f"click -> first plan lines in the browser: p50 {report['p50_ms']:.0f} ms, p95 {report['p95_ms']:.0f} ms "
         f"({len(lat)}/{args.clicks} clicks answered); launch.py peak RSS {rss:.0f} MB"
     )
+    if len(final):
+        print(
+            f"click -> final plan (the Sampler panel's settings): p50 {report['final_p50_ms']:.0f} ms, "
+            f"p95 {report['final_p95_ms']:.0f} ms ({len(final)}/{args.clicks})"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2))
 
 
-def _seen(payload, frames: list[float]) -> None:
-    """Note the arrival time of frames that carry the plan lines. viser frames are a 16-byte
+def server_side(args: argparse.Namespace) -> None:
+    """Click-to-drawn inside the server: the session's click handler, preview and final plan."""
+    import tempfile
+    from types import SimpleNamespace
+
+    import torch
+
+    from playground.app import Playground, PlaygroundConfig
+
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
+    app = Playground(PlaygroundConfig(port=args.port, rollouts_dir=tempfile.mkdtemp(prefix="dog_latency_")))
+    try:
+        from websockets.sync.client import connect
+
+        ws = connect(f"ws://127.0.0.1:{args.port}", subprotocols=[_viser_subprotocol()], open_timeout=30)
+        end = time.time() + 60
+        while not app.sessions and time.time() < end:
+            time.sleep(0.05)
+        session = next(iter(app.sessions.values()))
+        session.worker.wait_idle(120)
+        drawn: list[float] = []
+        draw = session._draw_plan
+
+        def timed_draw(plan, status=None):
+            draw(plan, status)
+            drawn.append(time.perf_counter())
+
+        session._draw_plan = timed_draw
+        rng = np.random.default_rng(0)
+        first, final = [], []
+        while len(first) < args.clicks:
+            x, y = rng.uniform(0.6, 5.4), rng.uniform(0.6, 5.4)
+            if not session.shared.layout.is_free_point(x, y):
+                continue
+            drawn.clear()
+            t0 = time.perf_counter()
+            session.on_scene_click(SimpleNamespace(ray_origin=(x, y, 10.0), ray_direction=(0.0, 0.0, -1.0)))
+            session.worker.wait_idle(60)
+            first.append(1000 * (drawn[0] - t0))
+            final.append(1000 * (drawn[-1] - t0))
+        ws.close()
+    finally:
+        app.stop()
+    print(
+        f"server only, click -> first plan lines drawn: p50 {np.percentile(first, 50):.0f} ms, "
+        f"p95 {np.percentile(first, 95):.0f} ms; -> final plan drawn: p50 {np.percentile(final, 50):.0f} ms, "
+        f"p95 {np.percentile(final, 95):.0f} ms ({args.clicks} clicks)"
+    )
+    if args.json:
+        Path(args.json).write_text(
+            json.dumps(
+                {
+                    "clicks": args.clicks,
+                    "server_first_p50_ms": float(np.percentile(first, 50)),
+                    "server_first_p95_ms": float(np.percentile(first, 95)),
+                    "server_final_p50_ms": float(np.percentile(final, 50)),
+                    "server_final_p95_ms": float(np.percentile(final, 95)),
+                },
+                indent=2,
+            )
+        )
+
+
+def _viser_subprotocol() -> str:
+    import viser
+
+    return f"viser-v{viser.__version__}"
+
+
+def _seen(payload, frames: list[float], finals: list[float]) -> None:
+    """Note the arrival time of frames that carry the plan lines, and of those that carry the
+    final plan's status line. viser frames are a 16-byte
     header (two uint64 lengths) and a zstd payload (viser depends on zstandard)."""
     import zstandard
 
@@ -128,6 +223,8 @@ def _seen(payload, frames: list[float]) -> None:
             return
     if b"/session/plans" in data:
         frames.append(now)
+    if b"plan: " in data:
+        finals.append(now)
 
 
 if __name__ == "__main__":

@@ -590,7 +590,7 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument(
         "--level",
         default=None,
-        help="hopper: medium, medium-replay, expert, medium-expert, a comma list, or all (default all)",
+        help="hopper: medium, medium-replay, expert, medium-expert, speeds, a comma list, or all (default all)",
     )
     gen.add_argument(
         "--policy", default=None, help="hopper: behaviour policy dir to record (default assets/policies/hopper)"

@@ -36,6 +36,8 @@ class PlaygroundConfig:
     """Every rollout run in the UI is written here, recorded or not."""
     recordings_dir: str = "recordings"
     """Where the UI's Record toggle writes its timestamped files."""
+    threads: int | None = None
+    """torch's intra-op threads for planning; None leaves torch's default (one per core)."""
 
 
 class Playground:
@@ -43,6 +45,10 @@ class Playground:
 
     def __init__(self, config: PlaygroundConfig) -> None:
         scene = get_scene(config.scene)
+        if config.threads is not None:
+            import torch
+
+            torch.set_num_threads(config.threads)
         directory = config.checkpoint or scene.checkpoint_dir
         hint = TRAIN_HINT.format(scene=scene.name, dataset=scene.default_dataset_id, out=directory)
         self.sessions: dict[int, object] = {}

@@ -25,6 +25,7 @@ import viser
 from dog_core.envs.episodes import HopperEpisodes
 from dog_core.envs.hopper_pose import HopperPoser
 from dog_core.errors import DogError
+from dog_core.evaluation.hopper import HOPPER_SCENARIOS
 from dog_core.goals import parse_goal
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.recording import RerunRecorder, energy_colors
@@ -117,7 +118,7 @@ class HopperSession:
         with gui.add_folder("Sampler"):
             self.samples = gui.add_slider("Samples", 2, 64, 2, 16)
             self.steps = gui.add_slider("Diffusion steps", 1, 50, 1, 10)
-            self.scale = gui.add_slider("Guidance scale", 0.0, 0.5, 0.01, 0.1)
+            self.scale = gui.add_slider("Guidance scale", 0.0, 0.5, 0.01, HOPPER_SCENARIOS["faster"].scale)
             self.replan = gui.add_slider("Replan every (steps)", 1, 32, 1, 4)
         with gui.add_folder("Run") as self.run_folder:
             run, pause, reset = (gui.add_button(n) for n in ("Run", "Pause", "Reset"))
@@ -149,6 +150,8 @@ class HopperSession:
             self._syncing = True
             try:
                 self.speed_w.value, self.height_w.value = HOPPER_PRESETS[name]
+                if HOPPER_SCENARIOS[name].scale > 0:  # the scale its scenario is measured with
+                    self.scale.value = HOPPER_SCENARIOS[name].scale
             finally:
                 self._syncing = False
             self.refresh()

@@ -33,6 +33,12 @@ class LatestWins:
         with self._cv:
             return self._busy or self._pending is not None
 
+    @property
+    def has_pending(self) -> bool:
+        """Whether a newer job waits (a running job can check it and stop early)."""
+        with self._cv:
+            return self._pending is not None
+
     def wait_idle(self, timeout: float = 30.0) -> bool:
         """Block until no job is running or pending (for tests and scripted use)."""
         with self._cv:

@@ -39,6 +39,12 @@ DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.1
 replanning"), so the default is the quickest one that stays close on to-destination (DDIM 10,
 gradient through the model, ~650-820 ms for 64 plans cold, about half that for warm replans
 while running); the panel offers the fast ones."""
+PREVIEW = SamplerSettings(method="ddim", steps=3, scale=0.3, through_model=False)
+"""A new goal is answered twice: first by this cheap sampler (3 DDIM steps, gradient on x0_hat,
+~110 ms for 64 plans: the bench's `ddim3-x0` at twice its scale, whose chosen plan passed within
+0.5 of the target in 92% of 24 open-loop tries from the maze centre, against 79% at its scale),
+drawn at once, then by the Sampler panel's settings, which replace it unless a newer request
+came in first. Seeded, so a preview is the same for the same state and goal."""
 DEFAULT_WARM = AgentConfig.warm_start
 """While running, replans start from the last plans, as the headless agent's do: with DDIM 10
 through the model that keeps the ball on the route it chose (README, zero-shot and hybrid)."""
@@ -376,7 +382,10 @@ class Session:
         with self.lock:
             goal = gr.build_goal(self.rows, self.dims)
             state, step = self.state.copy(), self.env_step
-        plan = self._plan(goal, state, step, self._warm_init(goal, state, step))
+        init = self._warm_init(goal, state, step)
+        if init is None and self._preview(goal, state) and self.worker.has_pending:
+            return  # a newer request supersedes this one; its own plan follows
+        plan = self._plan(goal, state, step, init)
         c = int(plan.chosen[0])
         with self.lock:
             self._followed = (with_path_velocities(plan.best()[0], *self._pairs, PATH_VELOCITY), step)
@@ -384,6 +393,23 @@ class Session:
         self.recording.replan(step, plan, goal.to_spec(), self.settings().describe())
         if not self.closed:  # a plan that finishes after its tab closed has no page to go to
             self._draw_plan(plan)
+
+    def _preview(self, goal, state: np.ndarray) -> bool:
+        """Draw the cheap `PREVIEW` distribution first when the panel's own settings are slow
+        (gradient through the model) and someone waits: any request while paused, a changed goal
+        while running. Returns whether it drew one. It is neither followed nor recorded."""
+        settings = self.settings()
+        if not settings.through_model or settings.scale == 0 or not goal.terms:
+            return False
+        if self.running and self._last_plan_key is not None and self._last_plan_key[0] == goal.to_spec():
+            return False  # the rollout's own replan of an unchanged goal: no one is waiting on it
+        quick = replace(PREVIEW, samples=settings.samples, grad_norm=settings.grad_norm, clip=settings.clip)
+        history = self._history(goal)
+        with self.shared.plan_lock:
+            plan = sample_plans(self.shared.planner, goal, state[None], quick, seed=0, history=history)
+        if not self.closed:
+            self._draw_plan(plan, f"preview: {plan.seconds * 1000:.0f} ms (3 steps on x0_hat), refining...")
+        return True
 
     def _warm_init(self, goal, state: np.ndarray, step: int) -> np.ndarray | None:
         """While running with warm starts on: the last plans shifted by the steps since and moved
@@ -400,8 +426,12 @@ class Session:
             last.plans, step - planned_at, planner.stride, state[None].astype(np.float32), *self._pairs
         )
 
+    def _history(self, goal) -> torch.Tensor | None:
+        """The executed path so far, for goals that need it (path length)."""
+        return torch.from_numpy(np.array(self.history, dtype=np.float32)) if goal.needs_history else None
+
     def _plan(self, goal, state, step: int, init: np.ndarray | None = None) -> Plan:
-        history = torch.from_numpy(np.array(self.history, dtype=np.float32)) if goal.needs_history else None
+        history = self._history(goal)
         with self.shared.plan_lock:  # the model is shared; torch threads are better used by one call
             plan = sample_plans(
                 self.shared.planner, goal, state[None], self.settings(), seed=None, history=history, init=init
@@ -518,7 +548,7 @@ class Session:
         if handle is not None:
             handle.remove()
 
-    def _draw_plan(self, plan: Plan) -> None:
+    def _draw_plan(self, plan: Plan, status: str | None = None) -> None:
         plans, energy = plan.plans[0], plan.energy[0]
         n, h, _ = plans.shape
         xy = plans[:, :, :2]
@@ -545,9 +575,8 @@ class Session:
             if len(finite)
             else "no finite energy"
         )
-        self.status.content = f"plan: {self.last_latency_ms:.0f} ms, {n} samples" + (
-            " (running)" if self.running else ""
-        )
+        status = status or f"plan: {plan.seconds * 1000:.0f} ms, {n} samples"
+        self.status.content = status + (" (running)" if self.running else "")
 
     def show_error(self, e: BaseException) -> None:
         msg = str(e) if isinstance(e, DogError) else f"{type(e).__name__}: {e}"

@@ -12,7 +12,16 @@ import pytest
 
 from dog_core.cli import main
 from dog_core.data.ars import ARSConfig, EpisodeRunner, LinearPolicy, train
-from dog_core.data.hopper import LEVELS, load_behaviour, parse_levels, write_episodes
+from dog_core.data.hopper import (
+    DEFAULT_POLICY_DIR,
+    LEVELS,
+    SPEEDS_MAX_BIAS,
+    VX_INDEX,
+    load_behaviour,
+    parse_levels,
+    speed_bias,
+    write_episodes,
+)
 from dog_core.data.loader import load_offline_dataset
 from dog_core.errors import DogError
 from dog_core.scenes import get_scene
@@ -23,7 +32,7 @@ TINY_STEPS = 1500
 
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
-    """Train a 20-update ARS policy and write all four levels into a private Minari root."""
+    """Train a 20-update ARS policy and write every level into a private Minari root."""
     base = tmp_path_factory.mktemp("hopper")
     policy_dir = base / "policy"
     with pytest.MonkeyPatch.context() as mp:
@@ -72,6 +81,26 @@ def test_ars_result_does_not_depend_on_workers():
     assert np.array_equal(one.policy.obs_std, two.policy.obs_std)
 
 
+def test_speed_bias_ramps_from_zero_within_its_range():
+    bias = speed_bias(3, 1000)
+    assert bias[0] == 0.0 and bias.min() >= 0.0 and bias.max() <= SPEEDS_MAX_BIAS
+    assert np.abs(np.diff(bias)).max() <= SPEEDS_MAX_BIAS / 200 + 1e-12  # ramps, no jumps
+    assert bias.std() > 0.1 and not np.array_equal(bias, speed_bias(4, 1000))
+
+
+def test_a_raised_speed_reading_slows_the_shipped_expert_and_it_stays_up():
+    """The `speeds` level's premise: the expert told it runs faster than it does runs slower, and
+    does not fall (measured: bias 0.5 -> 1.23 m/s against 2.24)."""
+    policy, _ = LinearPolicy.load(DEFAULT_POLICY_DIR / "expert")
+    w, b = policy.affine()
+    runner = EpisodeRunner("Hopper-v5", 400)
+    plain = runner.run(w, b, seed=1)
+    biased = runner.run(w, b, seed=1, offsets=np.outer(np.full(400, 0.5), w[:, VX_INDEX]))
+    assert plain.steps == biased.steps == 400
+    vx_plain, vx_biased = plain.observations[100:, VX_INDEX].mean(), biased.observations[100:, VX_INDEX].mean()
+    assert vx_biased < 0.75 * vx_plain, (vx_plain, vx_biased)
+
+
 def test_policy_round_trips_through_safetensors_and_json(tiny, tmp_path):
     policy, meta = LinearPolicy.load(tiny["policy_dir"] / "expert")
     assert meta["role"] == "expert" and meta["evaluation"]["episodes"] == 10
@@ -94,7 +123,7 @@ def test_generate_writes_datasets_the_loader_reads(tiny, monkeypatch):
         data = load_offline_dataset(f"dog/hopper-{level}-v0")
         assert data.state_dim == 11 and data.actions[0].shape[1] == 3
         sizes[level] = data.num_steps
-    assert sizes["medium"] == sizes["expert"] == TINY_STEPS
+    assert sizes["medium"] == sizes["expert"] == sizes["speeds"] == TINY_STEPS
     assert sizes["medium-expert"] == 2 * TINY_STEPS
     behaviour = load_behaviour(tiny["policy_dir"])
     assert 0 < behaviour.medium_iteration < TINY_ITERATIONS

@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 import torch
 
+from dog_core.data.ars import EpisodeRunner, LinearPolicy
+from dog_core.data.hopper import DEFAULT_POLICY_DIR
 from dog_core.envs.episodes import HopperEpisodes
 from dog_core.evaluation.hopper import (
     D4RL_HOPPER_EXPERT,
@@ -65,19 +67,19 @@ def test_normalized_return_uses_d4rl_references():
 
 
 def test_shipped_hopper_checkpoint_is_small_and_names_its_dims(planner):
-    for directory in [ASSETS / "checkpoints" / LEVEL_CHECKPOINTS["medium-expert"]]:
+    models = {"planner.safetensors", "planner.json", "executor.safetensors", "executor.json"}
+    reward_table = models | {"bc.safetensors", "bc.json"}
+    dirs = {SCENE.checkpoint_dir: models} | {
+        ASSETS / "checkpoints" / d: reward_table for d in LEVEL_CHECKPOINTS.values()
+    }
+    for directory, files in dirs.items():
+        if not directory.exists() and directory.name != "hopper-medium-expert":
+            continue  # medium and medium-replay models are not trained yet (README)
         for path in directory.iterdir():
             assert path.stat().st_size < 10 * 1024 * 1024, path
-        assert {p.name for p in directory.iterdir()} >= {
-            "planner.safetensors",
-            "planner.json",
-            "executor.safetensors",
-            "executor.json",
-            "bc.safetensors",
-            "bc.json",
-        }, directory
+        assert {p.name for p in directory.iterdir()} >= files, directory
     assert planner.state_dims == SCENE.state_dims
-    assert planner.meta["dataset_id"] == "dog/hopper-medium-expert-v0"
+    assert planner.meta["dataset_id"] == "dog/hopper-speeds-v0"
     assert planner.meta["dt"] == pytest.approx(0.008) and planner.stride == 1
 
 
@@ -97,36 +99,54 @@ def test_agent_ends_an_episode_when_the_hopper_falls(planner):
         assert out.rewards[e, n:].sum() == 0.0
 
 
+def _mid_gait_state() -> np.ndarray:
+    """Where the shipped expert policy is after 150 steps, hopping at full speed."""
+    policy, _ = LinearPolicy.load(DEFAULT_POLICY_DIR / "expert")
+    return EpisodeRunner("Hopper-v5", 150).run(*policy.affine(), seed=0).observations[-1:].astype(np.float32)
+
+
 def _plan_means(planner, spec: str, dim: str) -> float:
-    start = HopperEpisodes(gym.make("Hopper-v5"), [0]).observe()
+    start = _mid_gait_state()
     settings = SamplerSettings(samples=32, method="ddim", steps=10, scale=0.1 if spec else 0.0)
     plan = sample_plans(planner, parse_goal(spec, SCENE.state_dims), start, settings, seed=0)
     return float(plan.plans[0, :, :, SCENE.dim_index(dim)].mean())
 
 
-def test_guided_plans_move_speed_the_way_the_goal_asks(planner):
-    # Measured from the standing start (32 plans, DDIM 10, scale 0.1): unguided 0.69 m/s,
-    # maximize 2.56, minimize 0.62. Height guidance does not yet move plans (README).
+def test_guided_plans_move_speed_and_height_the_way_the_goal_asks(planner):
+    # Measured from the expert's state after 150 steps (32 plans, DDIM 10, scale 0.1): planned vx
+    # unguided 2.20 m/s, maximize 2.59, minimize 1.52; planned z maximize 1.498 m, minimize 1.437.
+    # (In closed loop the height goals move the executed height the other way: README.)
     vx0 = _plan_means(planner, "", "vx")
     fast, slow = _plan_means(planner, "maximize:vx", "vx"), _plan_means(planner, "minimize:vx", "vx")
-    assert fast > vx0 + 0.5 and fast > slow + 1.0, (vx0, fast, slow)
+    assert fast > vx0 + 0.2 and fast > slow + 0.6, (vx0, fast, slow)
+    high, low = _plan_means(planner, "maximize:z", "z"), _plan_means(planner, "minimize:z", "z")
+    assert high > low + 0.03, (high, low)
+
+
+def _closed_loop(planner, executor, scenario: str, episodes: int, max_steps: int) -> dict:
+    sc = HOPPER_SCENARIOS[scenario]
+    settings = SamplerSettings(samples=4, method="ddim", steps=10, scale=sc.scale)
+    cfg = AgentConfig(
+        replan_every=4, max_steps=max_steps, warm_start=False, path_velocity=0.0, lookahead=SCENE.waypoint_lookahead
+    )
+    return evaluate_hopper_scenario(planner, executor, gym.make("Hopper-v5"), sc, episodes, settings, cfg).metrics
 
 
 def test_closed_loop_keeps_the_hopper_up(planner, executor):
     # The shipped planner + T_a = 4 executor, handed the plan state 4 steps ahead (the scene's
-    # lookahead): with the T_a = 1 executor and the next plan state, every episode fell by ~200 steps.
-    settings = SamplerSettings(samples=4, method="ddim", steps=10, scale=0.0)
-    cfg = AgentConfig(
-        replan_every=4, max_steps=250, warm_start=False, path_velocity=0.0, lookahead=SCENE.waypoint_lookahead
-    )
-    res = evaluate_hopper_scenario(
-        planner, executor, gym.make("Hopper-v5"), HOPPER_SCENARIOS["unguided"], 3, settings, cfg
-    )
-    assert res.metrics["fall_rate"] <= 1 / 3 and res.metrics["speed_mean"] > 1.0, res.metrics
+    # lookahead): with the T_a = 1 executor and the next plan state, every episode fell by ~200
+    # steps; the medium-expert model, like its medium half, fell in every episode after ~300-440.
+    m = _closed_loop(planner, executor, "unguided", 3, 450)
+    assert m["fall_rate"] == 0.0 and m["speed_mean"] > 0.5, m
+
+
+def test_faster_runs_faster_than_slower_in_closed_loop(planner, executor):
+    fast, slow = _closed_loop(planner, executor, "faster", 2, 300), _closed_loop(planner, executor, "slower", 2, 300)
+    assert fast["speed_mean"] > slow["speed_mean"] + 0.3, (fast["speed_mean"], slow["speed_mean"])
 
 
 def test_bc_baseline_stays_up_for_a_while():
-    policy = load_bc(SCENE.checkpoint_dir)
+    policy = load_bc(ASSETS / "checkpoints" / LEVEL_CHECKPOINTS["medium-expert"])
     m = run_policy(policy, gym.make("Hopper-v5"), 2, max_steps=100)
     assert (m["steps"] == 100).all() and (m["speed"] > 0.3).all()
 

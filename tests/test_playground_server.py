@@ -8,6 +8,8 @@ notification in that tab and the server keeps serving.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from viser_client import ViserTestClient, free_port
@@ -36,6 +38,17 @@ def connect(app, known: set) -> tuple[ViserTestClient, object]:
     return client, session
 
 
+def settled(client, quiet: float = 0.5) -> int:
+    """Wait until no message has arrived for `quiet` seconds (the last plan's drawing is in);
+    returns how many messages the client holds then."""
+    n, since = len(client.snapshot()), time.time()
+    while time.time() - since < quiet:
+        time.sleep(0.05)
+        if len(client.snapshot()) != n:
+            n, since = len(client.snapshot()), time.time()
+    return n
+
+
 def nearest(lines: np.ndarray, x: float, y: float) -> float:
     return float(np.hypot(lines[:, 1, 0] - x, lines[:, 1, 1] - y).min())
 
@@ -58,12 +71,39 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
 
         assert client.wait(fan_bent_to_target, 120), "no new plan towards the clicked target reached the page"
         assert client.wait(lambda: f"x={x:.3g}" in str(client.gui_value("Spec")), 20)  # the spec text follows
+        assert session.worker.wait_idle(120)
+
+        # A click is answered twice: a cheap preview fan at once, then the panel's own plan.
+        heard = settled(client)
+        x, y = 4.0, 2.0
+        client.click_floor(x, y)
+        assert session.worker.wait_idle(120)
+
+        def said(text: str, after: int) -> int:  # index of the first message after `after` mentioning text
+            msgs = client.snapshot()
+            return next((i for i in range(after, len(msgs)) if text in str(msgs[i])), -1)
+
+        def preview_then_final() -> tuple[int, int]:
+            preview = said("preview: ", heard)
+            return preview, (said("plan: ", preview) if preview >= 0 else -1)
+
+        assert client.wait(lambda: min(preview_then_final()) >= 0, 20), "no preview, then plan, reached the page"
+        preview, final = preview_then_final()
+        msgs = client.snapshot()
+        fans = [
+            i
+            for i in range(heard, final)
+            if msgs[i]["type"] == "LineSegmentsMessage" and msgs[i]["name"] == "/session/chosen"
+        ]
+        assert fans and fans[0] < preview < fans[-1], "the preview's fan and the final fan both reach the page"
+        preview_chosen = np.asarray(msgs[fans[0]]["props"]["points"], np.float32).reshape(-1, 2, 3)
+        assert nearest(preview_chosen, x, y) < 0.5, "the preview already heads for the new target"
 
         # A row's parameter box edits that term: the target moves to the typed point.
-        client.set_gui("params 0: reach", "x=4,y=2,at=any")
-        assert client.wait(lambda: gr.target_of(session.rows, session.dims) == (4.0, 2.0), 20)
-        assert client.wait(lambda: (client.position("/session/target") or (0, 0))[:2] == (4.0, 2.0), 20)
-        client.click_floor(x, y)  # and a click writes the box back
+        client.set_gui("params 0: reach", "x=4,y=2.5,at=any")
+        assert client.wait(lambda: gr.target_of(session.rows, session.dims) == (4.0, 2.5), 20)
+        assert client.wait(lambda: (client.position("/session/target") or (0, 0))[:2] == (4.0, 2.5), 20)
+        client.click_floor(2.0, 4.0)  # and a click writes the box back
         assert client.wait(lambda: client.gui_value("params 0: reach") == "x=2,y=4,at=any", 20)
 
         # A slider typed on the page re-plans with its value (and the fan has that many plans).

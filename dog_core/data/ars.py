@@ -194,13 +194,20 @@ class EpisodeRunner:
         self.act_dim = int(space.shape[0])
         self.direct = direct and is_default_hopper_v5(self.env.unwrapped)
 
-    def run(self, w: np.ndarray, b: np.ndarray, seed: int, action_noise: float = 0.0) -> Episode:
-        """One episode of a = clip(w @ obs + b [+ N(0, action_noise)]) from reset seed `seed`."""
+    def run(
+        self, w: np.ndarray, b: np.ndarray, seed: int, action_noise: float = 0.0, offsets: np.ndarray | None = None
+    ) -> Episode:
+        """One episode of a = clip(w @ obs + b [+ N(0, action_noise)] [+ offsets[t]]) from reset
+        seed `seed`; `offsets` [max_episode_steps, A] is a per-step change of the policy's bias."""
         obs0, _ = self.env.reset(seed=int(seed))
         t_max = self.max_episode_steps
         noise = None
         if action_noise > 0:
             noise = np.random.default_rng([int(seed), 7]).normal(0.0, action_noise, size=(t_max, self.act_dim))
+        if offsets is not None:
+            if offsets.shape != (t_max, self.act_dim):
+                raise DogError(f"action offsets must be shaped {(t_max, self.act_dim)}, got {offsets.shape}")
+            noise = offsets if noise is None else noise + offsets
         obs = np.empty((t_max + 1, self.obs_dim))
         act = np.empty((t_max, self.act_dim), dtype=self.action_dtype)
         rew = np.empty(t_max)
@@ -255,9 +262,9 @@ def _init_worker(env_id: str, max_episode_steps: int) -> None:
     _RUNNER = EpisodeRunner(env_id, max_episode_steps)
 
 
-def _run_jobs(jobs: list[tuple[np.ndarray, np.ndarray, int, float]]) -> list[Episode]:
+def _run_jobs(jobs: list[tuple]) -> list[Episode]:
     assert _RUNNER is not None
-    return [_RUNNER.run(w, b, seed, noise) for w, b, seed, noise in jobs]
+    return [_RUNNER.run(*job) for job in jobs]
 
 
 class RolloutPool:
@@ -278,8 +285,8 @@ class RolloutPool:
                 initargs=(env_id, max_episode_steps),
             )
 
-    def run(self, jobs: Sequence[tuple[np.ndarray, np.ndarray, int, float]]) -> list[Episode]:
-        """The episodes of `jobs` (w, b, reset seed, action noise), in the order given."""
+    def run(self, jobs: Sequence[tuple]) -> list[Episode]:
+        """The episodes of `jobs` (w, b, reset seed, action noise[, action offsets]), in the order given."""
         jobs = list(jobs)
         if self._pool is None or len(jobs) < 2:
             return [self.runner.run(*j) for j in jobs]

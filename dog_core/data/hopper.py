@@ -13,6 +13,15 @@ downloaded here, so this module does the same with ARS (`dog_core.data.ars`) on 
   and also works from the shipped policy files; the replay checks it ends at the saved medium
   weights bit for bit and says so if not (another platform's floating point may diverge).
 - `medium-expert`: the union of `medium` and `expert`.
+- `speeds` (not one of D4RL's): the expert told a biased forward-speed reading, the policy seeing
+  vx + delta(t) with delta ramping linearly between values drawn from U[0, 1] m/s every 200 steps
+  (from 0 at the start). A higher reading makes the expert slow down, and it keeps its footing:
+  delta 0.25 / 0.5 / 1.0 run at 1.63 / 1.23 / 0.60 m/s against 2.24, every episode standing
+  1000 steps (measured; a negative delta, to run faster, falls). It is the one dataset whose
+  behaviour both stands and varies in speed, so guidance has speeds to choose from: the
+  hopper's scenarios are trained on it. The medium half of `medium-expert` falls after ~320
+  steps, and a model of it falls with it; a model of `expert` alone stands but has one gait, and
+  guidance towards another felled it in every episode (README, "The hopper model").
 
 Episodes start from `env.reset(seed=...)` with seeds from `--seed`, end when Hopper falls (a
 termination) or after 1000 steps (a truncation); the last episode of `medium` and `expert` is
@@ -45,9 +54,15 @@ from dog_core.data.ars import (
 from dog_core.errors import DogError
 
 ENV_ID = "Hopper-v5"
-LEVELS = ("medium", "medium-replay", "expert", "medium-expert")
+LEVELS = ("medium", "medium-replay", "expert", "medium-expert", "speeds")
 DEFAULT_POLICY_DIR = Path(__file__).resolve().parent.parent.parent / "assets" / "policies" / "hopper"
 MEDIUM_FRACTION = 1 / 3
+SPEEDS_MAX_BIAS = 1.0
+"""m/s: the largest bias on the expert's forward-speed reading in `speeds` (1.0: ~0.6 m/s)."""
+SPEEDS_SEGMENT = 200
+"""Env steps over which the bias ramps from one drawn value to the next."""
+VX_INDEX = 5
+"""Hopper-v5's observation index of the torso's forward velocity."""
 # D4RL's reference returns for Hopper (random, expert), so normalised scores compare with D4RL's
 D4RL_REF_MIN_SCORE = -20.272305
 D4RL_REF_MAX_SCORE = 3234.3
@@ -185,6 +200,16 @@ def load_behaviour(directory: str | Path) -> Behaviour:
 # Recording
 
 
+def speed_bias(seed: int, steps: int, max_bias: float = SPEEDS_MAX_BIAS, segment: int = SPEEDS_SEGMENT) -> np.ndarray:
+    """[steps] the `speeds` level's bias on the forward-speed reading: 0 at the start, then linear
+    ramps between values drawn from U[0, max_bias], one every `segment` steps."""
+    rng = np.random.default_rng([int(seed), 11])
+    knots = np.concatenate([[0.0], rng.uniform(0.0, max_bias, size=steps // segment + 1)])
+    t = np.arange(steps)
+    k, f = t // segment, (t % segment) / segment
+    return knots[k] + (knots[k + 1] - knots[k]) * f
+
+
 def record(
     policy: LinearPolicy,
     pool: RolloutPool,
@@ -193,17 +218,26 @@ def record(
     action_noise: float = 0.0,
     progress: bool = True,
     desc: str = "record",
+    speed_biased: bool = False,
 ) -> list[Episode]:
-    """Episodes of `policy` until exactly `steps` steps (the last one cut, as a truncation)."""
+    """Episodes of `policy` until exactly `steps` steps (the last one cut, as a truncation); with
+    `speed_biased`, each episode sees its own `speed_bias` added to its forward-speed reading."""
     rng = np.random.default_rng(seed)
     w, b = policy.affine()
     episodes: list[Episode] = []
     total = 0
+    t_max = pool.runner.max_episode_steps
+
+    def job(s: int) -> tuple:
+        if not speed_biased:
+            return (w, b, s, action_noise)
+        return (w, b, s, action_noise, np.outer(speed_bias(s, t_max), w[:, VX_INDEX]))  # W (obs + delta e_vx)
+
     bar = tqdm(total=steps, desc=desc, unit="step", unit_scale=True, disable=not progress)
     try:
         while total < steps:
             batch = max(1, min(16, pool.workers * 4))
-            jobs = [(w, b, int(s), action_noise) for s in rng.integers(0, 2**31 - 1, size=batch)]
+            jobs = [job(int(s)) for s in rng.integers(0, 2**31 - 1, size=batch)]
             for ep in pool.run(jobs):
                 if total >= steps:
                     break
@@ -291,7 +325,7 @@ class HopperGenerateConfig:
 
     levels: tuple[str, ...] = LEVELS
     steps: int = 200_000
-    """Env steps in `medium` and in `expert` (so `medium-expert` has twice as many); `medium-replay`
+    """Env steps in `medium`, `expert` and `speeds` (so `medium-expert` has twice as many); `medium-replay`
     holds whatever training ran until medium."""
     seed: int = 0
     """Seeds the episodes' reset states (and the action noise)."""
@@ -366,7 +400,7 @@ def generate(
                 return eps, notes
             policy = behaviour.medium if level == "medium" else behaviour.expert
             seed = np.random.default_rng([config.seed, LEVELS.index(level)]).integers(0, 2**31 - 1)
-            eps = record(policy, pool, config.steps, int(seed), config.action_noise, progress, desc=level)
+            eps = record(policy, pool, config.steps, int(seed), config.action_noise, progress, level, level == "speeds")
             made[level] = eps
             return eps, []
 
@@ -383,6 +417,10 @@ def generate(
                     "expert": f"{config.steps} steps of the expert policy (iteration {behaviour.expert_meta['iteration']})",
                     "medium-replay": (
                         f"every training episode until the medium policy (iterations 0-{behaviour.medium_iteration - 1})"
+                    ),
+                    "speeds": (
+                        f"{config.steps} steps of the expert policy seeing its forward speed raised by a bias "
+                        f"ramping between draws from U[0, {SPEEDS_MAX_BIAS:g}] m/s every {SPEEDS_SEGMENT} steps"
                     ),
                 }[level]
             noise = (

@@ -44,8 +44,8 @@ HOPPER_SCENARIOS: dict[str, HopperScenario] = {
     s.name: s
     for s in (
         HopperScenario("unguided", "", 0.0, "the planner's own distribution"),
-        HopperScenario("faster", "maximize:vx", 0.1, "raise the forward speed"),
-        HopperScenario("slower", "minimize:vx", 0.1, "lower the forward speed"),
+        HopperScenario("faster", "maximize:vx", 0.04, "raise the forward speed"),
+        HopperScenario("slower", "minimize:vx", 0.4, "lower the forward speed"),
         HopperScenario("higher", "maximize:z", 0.1, "raise the torso"),
         HopperScenario("lower", "minimize:z", 0.1, "lower the torso"),
     )
@@ -177,9 +177,9 @@ def plot_hopper(results: list[HopperResult], path: str) -> None:
 
 
 LEVELS = ("medium", "medium-replay", "medium-expert")
-LEVEL_CHECKPOINTS = {"medium-expert": "hopper", "medium": "hopper-medium", "medium-replay": "hopper-medium-replay"}
-"""Checkpoint directory (under assets/checkpoints) trained on each level: the scene's own `hopper`
-is the medium-expert one, the playground's default."""
+LEVEL_CHECKPOINTS = {level: f"hopper-{level}" for level in LEVELS}
+"""Checkpoint directory (under assets/checkpoints) trained on each level. The scene's own `hopper`
+(the scenarios' and the playground's) is trained on `speeds`, whose behaviour stands and varies."""
 PAPER_SCORES = {"medium": (52.9, 83.8), "medium-replay": (18.1, 94.2), "medium-expert": (52.5, 111.2)}
 """The paper's (BC, DOG) normalised returns on D4RL's Hopper datasets, for the README's table."""
 FASTER = HOPPER_SCENARIOS["faster"]
