@@ -150,9 +150,10 @@ def server_side(args: argparse.Namespace) -> None:
         torch.set_num_threads(args.threads)
     app = Playground(PlaygroundConfig(port=args.port, rollouts_dir=tempfile.mkdtemp(prefix="dog_latency_")))
     try:
-        from websockets.sync.client import connect
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+        from viser_client import ViserTestClient  # one tab without a browser: the test suite's
 
-        ws = connect(f"ws://127.0.0.1:{args.port}", subprotocols=[_viser_subprotocol()], open_timeout=30)
+        tab = ViserTestClient(args.port)
         end = time.time() + 60
         while not app.sessions and time.time() < end:
             time.sleep(0.05)
@@ -178,7 +179,7 @@ def server_side(args: argparse.Namespace) -> None:
             session.worker.wait_idle(60)
             first.append(1000 * (drawn[0] - t0))
             final.append(1000 * (drawn[-1] - t0))
-        ws.close()
+        tab.close()
     finally:
         app.stop()
     print(
@@ -199,12 +200,6 @@ def server_side(args: argparse.Namespace) -> None:
                 indent=2,
             )
         )
-
-
-def _viser_subprotocol() -> str:
-    import viser
-
-    return f"viser-v{viser.__version__}"
 
 
 def _seen(payload, frames: list[float], finals: list[float]) -> None:

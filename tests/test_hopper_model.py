@@ -73,8 +73,8 @@ def test_shipped_hopper_checkpoint_is_small_and_names_its_dims(planner):
         ASSETS / "checkpoints" / d: reward_table for d in LEVEL_CHECKPOINTS.values()
     }
     for directory, files in dirs.items():
-        if not directory.exists() and directory.name != "hopper-medium-expert":
-            continue  # medium and medium-replay models are not trained yet (README)
+        if directory.name == "hopper-medium":
+            continue  # not trained yet (README, the reward table)
         for path in directory.iterdir():
             assert path.stat().st_size < 10 * 1024 * 1024, path
         assert {p.name for p in directory.iterdir()} >= files, directory
