@@ -122,7 +122,7 @@ def _generate_hopper(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from dog_core.data.loader import load_offline_dataset
+    from dog_core.data.loader import load_offline_dataset, union_of
     from dog_core.scenes import get_scene
     from dog_core.training.train import scene_defaults, train_executor, train_planner
 
@@ -134,10 +134,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
     planner_cfg, executor_cfg = scene_defaults(scene)
     p_loop = {**common, **({"steps": args.planner_steps} if args.planner_steps is not None else {})}
     e_loop = {**common, **({"steps": args.executor_steps} if args.executor_steps is not None else {})}
-    planner_cfg = replace(planner_cfg, loop=replace(planner_cfg.loop, **p_loop))
+    shape = {k: v for k, v in (("horizon", args.horizon), ("stride", args.stride)) if v is not None}
+    planner_cfg = replace(planner_cfg, loop=replace(planner_cfg.loop, **p_loop), **shape)
     executor_cfg = replace(executor_cfg, loop=replace(executor_cfg.loop, **e_loop))
-    dataset = load_offline_dataset(dataset_id)
-    print(f"dataset {dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}")
+    dataset = union_of([load_offline_dataset(i.strip()) for i in dataset_id.split(",") if i.strip()])
+    print(f"dataset {dataset.dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}")
     jobs = [("planner", train_planner, planner_cfg), ("executor", train_executor, executor_cfg)]
     if args.baseline:
         from dog_core.training.train import BCTrainConfig, train_bc
@@ -426,6 +427,7 @@ def _cmd_rewards(args: argparse.Namespace) -> int:
         run_policy,
         summarize,
     )
+    from dog_core.goals import parse_goal
     from dog_core.models.bc import load_bc
     from dog_core.models.executor import load_executor
     from dog_core.planning.planner import DiffusionPlanner
@@ -438,6 +440,8 @@ def _cmd_rewards(args: argparse.Namespace) -> int:
             raise DogError(f"unknown level {lv!r}; known: {', '.join(LEVELS)}")
     settings, agent_cfg = _hopper_settings(args)
     settings = replace(settings, scale=FASTER.scale if args.scale is None else args.scale)
+    goal = replace(FASTER, name="rewards", goal=FASTER.goal if args.goal is None else args.goal)
+    parse_goal(goal.goal, scene.state_dims)  # a bad goal fails before anything loads
     env = scene.make_env()
     report, lines = {}, []
     for lv in levels:
@@ -451,7 +455,7 @@ def _cmd_rewards(args: argparse.Namespace) -> int:
         data_score = float(normalized_return(dataset.returns).mean())
         t0 = time.perf_counter()
         planner, executor = DiffusionPlanner.load(directory, hint=hint), load_executor(directory, hint=hint)
-        dog = evaluate_hopper_scenario(planner, executor, env, FASTER, args.episodes, settings, agent_cfg, args.seed)
+        dog = evaluate_hopper_scenario(planner, executor, env, goal, args.episodes, settings, agent_cfg, args.seed)
         bc = summarize(run_policy(load_bc(directory, hint=hint), env, args.episodes, args.seed, agent_cfg.max_steps))
         row = {
             "dataset_id": dataset.dataset_id,
@@ -474,6 +478,7 @@ def _cmd_rewards(args: argparse.Namespace) -> int:
         args.json,
         {
             "episodes": args.episodes,
+            "goal": goal.goal,
             "settings": settings.__dict__,
             "agent": agent_cfg.__dict__,
             "seed": args.seed,
@@ -605,8 +610,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     tr = sub.add_parser("train", help="train a scene's planner and executor")
     tr.add_argument("--scene", default=DEFAULT_SCENE)
-    tr.add_argument("--dataset-id", default=None, help="Minari dataset id (default: the scene's)")
+    tr.add_argument(
+        "--dataset-id",
+        default=None,
+        help="Minari dataset id, or ids joined by commas for their union (default: the scene's)",
+    )
     tr.add_argument("--out", required=True, help="checkpoint directory (resumes if it holds a run)")
+    tr.add_argument("--horizon", type=int, default=None, help="plan steps (default: the scene's)")
+    tr.add_argument("--stride", type=int, default=None, help="env steps per plan step (default: the scene's)")
     tr.add_argument("--planner-only", action="store_true")
     tr.add_argument("--executor-only", action="store_true")
     tr.add_argument(
@@ -704,7 +715,8 @@ def build_parser() -> argparse.ArgumentParser:
     rw.add_argument("--samples", type=int, default=8)
     rw.add_argument("--sample-method", choices=("ddpm", "ddim"), default="ddim")
     rw.add_argument("--steps", type=int, default=10)
-    rw.add_argument("--scale", type=float, default=None, help="guidance scale towards speed (default: faster's)")
+    rw.add_argument("--goal", default=None, help="DOG's goal (default: faster's, maximize:vx)")
+    rw.add_argument("--scale", type=float, default=None, help="guidance scale (default: faster's)")
     rw.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
     rw.add_argument("--replan-every", type=int, default=None)
     rw.add_argument("--path-velocity", type=float, default=None)

@@ -10,7 +10,6 @@ energy. Run steps the physics in real time, replanning every few steps; a fall e
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,16 +30,24 @@ from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.recording import RerunRecorder, energy_colors
 from dog_core.scenes import HOPPER
 from playground.latest_wins import LatestWins
+from playground.rollout_controls import RolloutControls
 from playground.session_recording import SessionRecording
 
-HOPPER_PRESETS: dict[str, tuple[float, float]] = {
-    "unguided": (0.0, 0.0),
-    "faster": (1.0, 0.0),
-    "slower": (-1.0, 0.0),
-    "higher": (0.0, 1.0),
-    "lower": (0.0, -1.0),
-}
-"""(speed weight, height weight) of each preset."""
+
+def slider_weights(goal: str) -> tuple[float, float]:
+    """(speed weight, height weight) of a goal made of maximize / minimize terms on vx and z:
+    `maximize:vx` is (1, 0), `minimize:z,w=0.5` is (0, -0.5)."""
+    w = {"vx": 0.0, "z": 0.0}
+    for term in parse_goal(goal, HOPPER.state_dims).terms:
+        dim = getattr(term, "dim", None)
+        if dim not in w:
+            raise DogError(f"the hopper's sliders hold maximize/minimize of vx and z only, not {term.to_spec()!r}")
+        w[dim] += -term.sign * term.weight
+    return w["vx"], w["z"]
+
+
+HOPPER_PRESETS: dict[str, tuple[float, float]] = {n: slider_weights(s.goal) for n, s in HOPPER_SCENARIOS.items()}
+"""(speed weight, height weight) of each preset: the scenarios of `evaluate --scene hopper`."""
 BODY_RGB = (204, 153, 102)
 GHOST_RGB = (235, 235, 255)
 
@@ -68,7 +75,7 @@ class HopperShared:
     recorder: RerunRecorder | None = None
 
 
-class HopperSession:
+class HopperSession(RolloutControls):
     """Everything one client sees and does in the hopper scene."""
 
     def __init__(self, client: viser.ClientHandle, shared: HopperShared) -> None:
@@ -78,9 +85,7 @@ class HopperSession:
         self.dt = float(self.env.unwrapped.dt)
         self.poser = HopperPoser(self.env.unwrapped.model)
         self.lock = threading.RLock()
-        self.running, self.closed = False, False
-        self._thread: threading.Thread | None = None
-        self._stop_reason = "paused"
+        self.closed = False
         self.last_plan: Plan | None = None
         self._followed: tuple[np.ndarray, int] | None = None
         self._requested_at = -(10**9)
@@ -94,14 +99,14 @@ class HopperSession:
             shared.recordings_dir,
             on_error=lambda msg: client.add_notification("Recording stopped", msg, color="yellow"),
         )
-        self._reset_world()
+        self._new_world()
         self._build_gui()
         self._build_body()
         self._draw_body()
         self.refresh()
 
     # -- state ---------------------------------------------------------------------------------
-    def _reset_world(self) -> None:
+    def _new_world(self) -> None:
         self.world = HopperEpisodes(self.env, [0])
         self.x = float(self.world.x()[0])
         self.state = self.world.observe()[0]
@@ -271,56 +276,21 @@ class HopperSession:
                 self.client.send_file_download(path.name, path.read_bytes())
                 self.client.add_notification("Recording saved", f"{path} (downloading)", auto_close_seconds=6.0)
 
-    # -- rollouts ------------------------------------------------------------------------------
-    def run(self) -> None:
-        if self.running:
-            return
-        plan = self.last_plan if self._followed is not None else None
-        self.recording.start_rollout(self.env_step, self.state, self.goal_spec(), [], plan, self.settings().describe())
-        self._stop_reason = "paused"
-        self.running = True
-        self._thread = threading.Thread(target=self._rollout_loop, daemon=True)
-        self._thread.start()
+    # -- rollouts (Run / Pause / Reset: RolloutControls) ----------------------------------------
+    def _rollout_goal(self) -> tuple[str, list]:
+        return self.goal_spec(), []
 
-    def pause(self) -> None:
-        self.running = False
-
-    def reset(self) -> None:
-        self._stop_reason = "reset"
-        self.running = False
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-        self.recording.event(self.env_step, "reset")
-        self.recording.new_episode()
+    def _reset_world(self) -> None:
         with self.lock:
-            self._reset_world()
+            self._new_world()
             self._series = {"t": [], "vx": [], "z": []}
         self._draw_body()
-        self.recording.step(0, self.state, None, {})
-        self.refresh()
 
-    def _rollout_loop(self) -> None:
-        t_start = time.perf_counter() - self.sim_time
-        try:
-            while self.running:
-                if self._advance():
-                    self.client.add_notification(
-                        "Fell", f"after {self.sim_time:.2f} s", auto_close_seconds=5.0, color="red"
-                    )
-                    self._stop_reason = "fell"
-                    self.running = False
-                    break
-                lag = self.sim_time - (time.perf_counter() - t_start)
-                if lag > 0:
-                    time.sleep(lag)
-        except BaseException as e:  # noqa: BLE001 - report, never crash the server
-            self._stop_reason = f"error: {e}"
-            self.show_error(e)
-            self.running = False
-        finally:
-            path = self.recording.end_rollout(self.env_step, self._stop_reason)
-            if path is not None:
-                self.status.content += f"  \nrollout saved: {path}"
+    def _step_rollout(self) -> str | None:
+        if not self._advance():
+            return None
+        self.client.add_notification("Fell", f"after {self.sim_time:.2f} s", auto_close_seconds=5.0, color="red")
+        return "fell"
 
     def _advance(self) -> bool:
         """One env step with closed-loop replanning; returns whether the hopper fell."""
@@ -354,10 +324,7 @@ class HopperSession:
         return fell
 
     def close(self) -> None:
-        self._stop_reason = "tab closed"
         self.closed = True
-        self.running = False
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
+        self.stop_rollout("tab closed")
         self.worker.stop()
         self.recording.close(self.env_step)

@@ -29,6 +29,7 @@ from dog_core.planning.waypoints import position_velocity_pairs, with_path_veloc
 from dog_core.recording import RerunRecorder, energy_colors
 from dog_core.shapes import Box, Circle
 from playground import goal_rows as gr
+from playground.rollout_controls import RolloutControls
 from playground.session_recording import SessionRecording
 from playground.world_meshes import ray_floor_hit, screen_ray
 
@@ -70,7 +71,7 @@ class Shared:
     """The server-wide `--record` file, if any."""
 
 
-class Session:
+class Session(RolloutControls):
     """Everything one client sees and does."""
 
     def __init__(self, client: viser.ClientHandle, shared: Shared) -> None:
@@ -86,10 +87,8 @@ class Session:
         self.pending_box_corner: tuple[float, float] | None = None
         self.last_plan: Plan | None = None
         self.last_latency_ms: float | None = None
-        self.running = False
         self.sim_time = 0.0
         self.env = PointMazeEnv(shared.layout)
-        self._rollout_thread: threading.Thread | None = None
         self.closed = False
         self._pairs = position_velocity_pairs(shared.planner)
         # The plan the agent follows: its chosen plan and the env step whose state it started from.
@@ -618,30 +617,13 @@ class Session:
                 self.client.send_file_download(path.name, path.read_bytes())
                 self.client.add_notification("Recording saved", f"{path} (downloading)", auto_close_seconds=6.0)
 
-    # -- rollouts ------------------------------------------------------------------------------
-    def run(self) -> None:
-        if self.running:
-            return
+    # -- rollouts (Run / Pause / Reset: RolloutControls) ----------------------------------------
+    def _rollout_goal(self) -> tuple[str, list]:
         with self.lock:
             obstacles = gr.obstacles_of(self.rows, self.dims) if self.solid.value else []
-            spec = gr.spec_of(self.rows, self.dims)
-        plan = self.last_plan if self._followed is not None else None
-        self.recording.start_rollout(self.env_step, self.state, spec, obstacles, plan, self.settings().describe())
-        self._stop_reason = "paused"
-        self.running = True
-        self._rollout_thread = threading.Thread(target=self._rollout_loop, daemon=True)
-        self._rollout_thread.start()
+            return gr.spec_of(self.rows, self.dims), obstacles
 
-    def pause(self) -> None:
-        self.running = False
-
-    def reset(self) -> None:
-        self._stop_reason = "reset"
-        self.running = False
-        if self._rollout_thread is not None:
-            self._rollout_thread.join(timeout=5.0)
-        self.recording.event(self.env_step, "reset")
-        self.recording.new_episode()
+    def _reset_world(self) -> None:
         with self.lock:
             self.state = self.start.copy()
             self.history = [self.state.copy()]
@@ -652,40 +634,19 @@ class Session:
         self.agent.position = (*self.state[:2], 0.0)
         self._remove("/session/trail")
         self._logged_spec, self._logged_obstacles = None, []
-        self.recording.step(0, self.state, None, {})
-        self.refresh()
 
     def step_once(self) -> None:
         if not self.running:
             self._advance()
 
-    def _rollout_loop(self) -> None:
-        t_start = time.perf_counter() - self.sim_time
-        try:
-            while self.running:
-                reached = self._advance()
-                if reached:
-                    self.client.add_notification(
-                        "Target reached",
-                        f"in {self.sim_time:.2f} s of simulated time",
-                        auto_close_seconds=5.0,
-                        color="green",
-                    )
-                    self.recording.event(self.env_step, f"target reached in {self.sim_time:.2f} s")
-                    self._stop_reason = "target reached"
-                    self.running = False
-                    break
-                lag = self.sim_time - (time.perf_counter() - t_start)
-                if lag > 0:
-                    time.sleep(lag)
-        except BaseException as e:  # noqa: BLE001 - report, never crash the server
-            self._stop_reason = f"error: {e}"
-            self.show_error(e)
-            self.running = False
-        finally:
-            path = self.recording.end_rollout(self.env_step, self._stop_reason)
-            if path is not None:
-                self.status.content += f"  \nrollout saved: {path}"
+    def _step_rollout(self) -> str | None:
+        if not self._advance():
+            return None
+        self.client.add_notification(
+            "Target reached", f"in {self.sim_time:.2f} s of simulated time", auto_close_seconds=5.0, color="green"
+        )
+        self.recording.event(self.env_step, f"target reached in {self.sim_time:.2f} s")
+        return "target reached"
 
     def _advance(self) -> bool:
         """One env step with closed-loop replanning; returns whether the target is reached."""
@@ -764,10 +725,7 @@ class Session:
             self.speed_plot.data = (t, np.array(s["speed"]))
 
     def close(self) -> None:
-        self._stop_reason = "tab closed"
         self.closed = True
-        self.running = False
-        if self._rollout_thread is not None:
-            self._rollout_thread.join(timeout=5.0)
+        self.stop_rollout("tab closed")
         self.worker.stop()
         self.recording.close(self.env_step)

@@ -17,7 +17,7 @@ from gymnasium.envs.registration import EnvSpec
 from minari.data_collector import EpisodeBuffer
 
 from dog_core.data.generate import GenerateConfig, generate_stream, summarize
-from dog_core.data.loader import load_offline_dataset, pointmaze_to_dog_frame
+from dog_core.data.loader import OfflineDataset, load_offline_dataset, pointmaze_to_dog_frame, union_of
 from dog_core.envs import get_layout
 from dog_core.errors import DogError
 
@@ -195,3 +195,18 @@ def _default_sigint() -> None:
     """A background job's children start with SIGINT ignored (and then Python never raises
     KeyboardInterrupt): restore the default so the child sees Ctrl-C as a user's terminal sends it."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _episodes(name: str, n: int, dim: int, ret: float | None) -> OfflineDataset:
+    obs = [np.full((4, dim), k, np.float32) for k in range(n)]
+    acts = [np.zeros((3, 2), np.float32) for _ in range(n)]
+    return OfflineDataset(name, obs, acts, None if ret is None else np.full(n, ret))
+
+
+def test_union_of_datasets_keeps_every_episode_and_return():
+    u = union_of([_episodes("a", 2, 4, 1.0), _episodes("b", 3, 4, 2.0)])
+    assert u.dataset_id == "a+b" and u.num_episodes == 5 and u.num_steps == 15
+    np.testing.assert_array_equal(u.returns, [1, 1, 2, 2, 2])
+    assert union_of([_episodes("a", 2, 4, 1.0), _episodes("b", 1, 4, None)]).returns is None
+    with pytest.raises(DogError, match="different state sizes"):
+        union_of([_episodes("a", 1, 4, None), _episodes("b", 1, 11, None)])

@@ -73,8 +73,6 @@ def test_shipped_hopper_checkpoint_is_small_and_names_its_dims(planner):
         ASSETS / "checkpoints" / d: reward_table for d in LEVEL_CHECKPOINTS.values()
     }
     for directory, files in dirs.items():
-        if directory.name == "hopper-medium":
-            continue  # not trained yet (README, the reward table)
         for path in directory.iterdir():
             assert path.stat().st_size < 10 * 1024 * 1024, path
         assert {p.name for p in directory.iterdir()} >= files, directory
@@ -162,6 +160,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
         (("evaluate", "--scene", "hopper", "--goal", "maximize:speed"), "speed"),
         (("evaluate", "--scene", "hopper", "--obstacle", "circle,cx=1,cy=1,r=1"), "--obstacle"),
         (("rewards", "--levels", "expert-ish"), "expert-ish"),
+        (("rewards", "--levels", "medium-expert", "--goal", "maximize:height"), "height"),
     ],
 )
 def test_cli_refuses_bad_hopper_input_in_one_line(args, needle):

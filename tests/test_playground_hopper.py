@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from viser_client import ViserTestClient, free_port
 
+from dog_core.errors import DogError
 from dog_core.evaluation.hopper import HOPPER_SCENARIOS
 from playground.app import Playground, PlaygroundConfig
-from playground.hopper_session import hopper_goal_spec
+from playground.hopper_session import HOPPER_PRESETS, hopper_goal_spec, slider_weights
 
 
 @pytest.fixture(scope="module")
@@ -25,6 +26,19 @@ def test_goal_spec_from_the_sliders():
     assert hopper_goal_spec(1.0, 0.0) == "maximize:vx"
     assert hopper_goal_spec(-0.5, 0.25) == "minimize:vx,w=0.5 ; maximize:z,w=0.25"
     assert hopper_goal_spec(0.0, 0.0) == ""
+    assert slider_weights(hopper_goal_spec(-0.5, 0.25)) == (-0.5, 0.25)  # and back
+
+
+def test_presets_are_the_evaluated_scenarios():
+    assert HOPPER_PRESETS == {
+        "unguided": (0.0, 0.0),
+        "faster": (1.0, 0.0),
+        "slower": (-1.0, 0.0),
+        "higher": (0.0, 1.0),
+        "lower": (0.0, -1.0),
+    }
+    with pytest.raises(DogError, match="sliders"):
+        slider_weights("reach:z=1")
 
 
 def test_presets_replan_and_run_hops_forward(app, tmp_path):

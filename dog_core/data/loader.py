@@ -101,6 +101,27 @@ def load_offline_dataset(dataset_id: str) -> OfflineDataset:
     return OfflineDataset(dataset_id=dataset_id, observations=observations, actions=actions, returns=ret)
 
 
+def union_of(datasets: list[OfflineDataset]) -> OfflineDataset:
+    """One dataset holding every episode of `datasets` (their ids joined by '+'), for training on
+    a mixture such as medium + expert without writing it to disk."""
+    if not datasets:
+        raise DogError("no dataset ids given")
+    if len(datasets) == 1:
+        return datasets[0]
+    dims = {d.state_dim for d in datasets}
+    if len(dims) != 1:
+        raise DogError(
+            f"datasets {', '.join(d.dataset_id for d in datasets)} have different state sizes {sorted(dims)}"
+        )
+    returns = None if any(d.returns is None for d in datasets) else np.concatenate([d.returns for d in datasets])
+    return OfflineDataset(
+        dataset_id="+".join(d.dataset_id for d in datasets),
+        observations=[o for d in datasets for o in d.observations],
+        actions=[a for d in datasets for a in d.actions],
+        returns=returns,
+    )
+
+
 def _pointmaze_map(dataset) -> list[list] | None:
     """The maze map of a Gymnasium-Robotics PointMaze dataset, or None for other datasets."""
     spec = dataset.storage.metadata.get("env_spec")

@@ -1,0 +1,69 @@
+"""Run / Pause / Reset, shared by the maze and hopper sessions: a thread that steps the session's
+world in real time (one env step per env dt of wall time) until paused, reset or told to stop.
+
+A session mixes this in and provides `state`, `env_step`, `sim_time`, `recording`, `status`,
+`last_plan`, `_followed`, `settings()`, `refresh()`, `show_error()`, and three hooks:
+`_rollout_goal()` (the goal spec and obstacles the recording notes at Run), `_step_rollout()` (one
+env step; a reason to stop, e.g. "fell", or None) and `_reset_world()` (back to the start state).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+
+class RolloutControls:
+    running: bool = False
+    _stop_reason: str = "paused"
+    _rollout_thread: threading.Thread | None = None
+
+    def run(self) -> None:
+        if self.running:
+            return
+        spec, obstacles = self._rollout_goal()
+        plan = self.last_plan if self._followed is not None else None
+        self.recording.start_rollout(self.env_step, self.state, spec, obstacles, plan, self.settings().describe())
+        self._stop_reason = "paused"
+        self.running = True
+        self._rollout_thread = threading.Thread(target=self._rollout_loop, daemon=True)
+        self._rollout_thread.start()
+
+    def pause(self) -> None:
+        self.running = False
+
+    def stop_rollout(self, reason: str) -> None:
+        """Stop the rollout thread (if any) and wait for it to end its recording."""
+        self._stop_reason = reason
+        self.running = False
+        if self._rollout_thread is not None:
+            self._rollout_thread.join(timeout=5.0)
+
+    def reset(self) -> None:
+        self.stop_rollout("reset")
+        self.recording.event(self.env_step, "reset")
+        self.recording.new_episode()
+        self._reset_world()
+        self.recording.step(0, self.state, None, {})
+        self.refresh()
+
+    def _rollout_loop(self) -> None:
+        t_start = time.perf_counter() - self.sim_time
+        try:
+            while self.running:
+                reason = self._step_rollout()
+                if reason is not None:
+                    self._stop_reason = reason
+                    self.running = False
+                    break
+                lag = self.sim_time - (time.perf_counter() - t_start)
+                if lag > 0:
+                    time.sleep(lag)
+        except BaseException as e:  # noqa: BLE001 - report, never crash the server
+            self._stop_reason = f"error: {e}"
+            self.show_error(e)
+            self.running = False
+        finally:
+            path = self.recording.end_rollout(self.env_step, self._stop_reason)
+            if path is not None:
+                self.status.content += f"  \nrollout saved: {path}"
