@@ -125,7 +125,12 @@ def main() -> None:
     ap.add_argument("--json", default=None)
     ap.add_argument("--dataset-id", default="dog/hopper-speeds-v0", help="the data whose windows are summarised")
     ap.add_argument("--no-data", action="store_true", help="skip the dataset's window statistics")
+    ap.add_argument("--tiny", action="store_true", help="the test suite's run: 3 variants, 1 episode of 40 steps")
     args = ap.parse_args()
+    variants = VARIANTS
+    if args.tiny:
+        args.episodes, args.max_steps, args.no_data = 1, 40, True
+        variants = [v for v in VARIANTS if v[0] in ("unguided", "maximize:z, the scenario", "minimize:z, the scenario")]
 
     scene = get_scene("hopper")
     directory = args.checkpoint or scene.checkpoint_dir
@@ -135,10 +140,10 @@ def main() -> None:
     rows = []
     if not args.no_data:
         data_windows(args.dataset_id)
-        expert_bias_probe()
+    expert_bias_probe(*((1, 60) if args.tiny else ()))
     print("| variant | goal | scale | replan every | vx (m/s) | z (m) | falls | s |")
     print("|---|---|---|---|---|---|---|---|")
-    for label, goal, scale, every in VARIANTS:
+    for label, goal, scale, every in variants:
         settings = SamplerSettings(samples=args.samples, method="ddim", steps=10, scale=scale)
         cfg = AgentConfig(
             warm_start=False, replan_every=every, max_steps=args.max_steps, path_velocity=0.0, lookahead=lookahead

@@ -29,3 +29,19 @@ def test_guidance_options_tiny_reports_each_variant_and_guidance_helps(tmp_path)
     guided = rows["base: ddim 10, unit, through model"]["scenarios"]["to-destination"]["plans_ok"]
     unguided = rows["unguided (scale 0)"]["scenarios"]["to-destination"]["plans_ok"]
     assert guided >= unguided + 0.3, (guided, unguided)  # 16 plans from the centre towards (5, 5)
+
+
+def test_hopper_height_tiny_reports_every_row(tmp_path):
+    out = tmp_path / "height.json"
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "hopper_height.py"), "--tiny", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["goal"] for r in rows] == ["", "maximize:z", "minimize:z"]
+    for r in rows:
+        assert r["steps_mean"] == 40 and 0.7 < r["height_mean"] < 2.0 and abs(r["speed_mean"]) < 5
+    assert "| +0.50 | pitch +0.08 |" in proc.stdout  # the biased-expert probe ran
