@@ -10,15 +10,21 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_guidance_options_tiny_reports_each_variant_and_guidance_helps(tmp_path):
-    out = tmp_path / "options.json"
+def _run_tiny(script: str, out: Path) -> subprocess.CompletedProcess:
+    """benchmarks/<script> --tiny --json OUT, which must succeed."""
     proc = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "guidance_options.py"), "--tiny", "--json", str(out)],
+        [sys.executable, str(ROOT / "benchmarks" / script), "--tiny", "--json", str(out)],
         capture_output=True,
         text=True,
         timeout=300,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc
+
+
+def test_guidance_options_tiny_reports_each_variant_and_guidance_helps(tmp_path):
+    out = tmp_path / "options.json"
+    proc = _run_tiny("guidance_options.py", out)
     rows = {r["variant"]: r for r in json.loads(out.read_text())["rows"]}
     assert len(rows) == 3 and "| unguided (scale 0) |" in proc.stdout
     for row in rows.values():
@@ -33,13 +39,7 @@ def test_guidance_options_tiny_reports_each_variant_and_guidance_helps(tmp_path)
 
 def test_hopper_height_tiny_reports_every_row(tmp_path):
     out = tmp_path / "height.json"
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "hopper_height.py"), "--tiny", "--json", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = _run_tiny("hopper_height.py", out)
     rows = json.loads(out.read_text())["rows"]
     assert [r["goal"] for r in rows] == ["", "maximize:z", "minimize:z"]
     for r in rows:
