@@ -26,6 +26,7 @@ from dog_core.envs.hopper_pose import HopperPoser
 from dog_core.errors import DogError
 from dog_core.evaluation.hopper import HOPPER_SCENARIOS
 from dog_core.goals import parse_goal
+from dog_core.planning.agent import due_plan_step
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.recording import RerunRecorder, energy_colors
 from dog_core.scenes import HOPPER
@@ -304,7 +305,8 @@ class HopperSession(RolloutControls):
                 raise DogError("no plan to follow yet")
             plan, planned_at = self._followed
             state = self.state.copy()
-        due = min(self.env_step - planned_at + 1 + HOPPER.waypoint_lookahead, plan.shape[0] - 1)
+        planner = self.shared.planner
+        due = due_plan_step(self.env_step - planned_at, planner.stride, planner.horizon, HOPPER.waypoint_lookahead)
         act = self.shared.executor.act(torch.from_numpy(state[None]), torch.from_numpy(plan[due][None])).numpy()[0]
         _, fell = self.world.step(0, act.astype(np.float64))
         with self.lock:

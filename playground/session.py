@@ -23,7 +23,7 @@ from dog_core.envs.point_maze import PARTICLE_RADIUS, PointMazeEnv
 from dog_core.errors import DogError
 from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
 from dog_core.models.executor import PDController
-from dog_core.planning.agent import AgentConfig, warm_start_plans
+from dog_core.planning.agent import AgentConfig, due_plan_step, warm_start_plans
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.planning.waypoints import position_velocity_pairs, with_path_velocities
 from dog_core.recording import RerunRecorder, energy_colors
@@ -114,7 +114,6 @@ class Session(RolloutControls):
         self._last_plan_key: tuple[str, int, int] | None = None
         self._logged_spec: str | None = None
         self._logged_obstacles: list = []
-        self._stop_reason = "paused"
         self._build_gui()
         self._draw_static()
         self.refresh()
@@ -665,7 +664,7 @@ class Session(RolloutControls):
             self.request_plan()  # replan in the background; the agent keeps following the last plan
         with self.lock:
             plan, planned_at = self._followed
-        due = min((self.env_step - planned_at) // stride + 1, self.shared.planner.horizon - 1)
+        due = due_plan_step(self.env_step - planned_at, stride, self.shared.planner.horizon)
         waypoint = torch.from_numpy(plan[due][None].astype(np.float32))
         actor = PDController() if self.actor.value == "PD controller" else self.shared.executor
         act = actor.act(torch.from_numpy(state[None]), waypoint).numpy()[0]

@@ -105,6 +105,12 @@ def anchor_plans(
     return out
 
 
+def due_plan_step(elapsed: int, stride: int, horizon: int, lookahead: int = 0) -> int:
+    """The index of the plan state an agent heads for `elapsed` env steps after the plan started:
+    the next plan step not yet passed, `lookahead` plan steps further, capped at the plan's end."""
+    return min(elapsed // stride + 1 + lookahead, horizon - 1)
+
+
 def warm_start_plans(
     plans: np.ndarray, env_steps: int, stride: int, states: np.ndarray, pairs: tuple, step_seconds: float
 ) -> np.ndarray:
@@ -205,8 +211,8 @@ class Agent:
                         self._log_replan(log, names, alive, t, plan, in_force)
                     chosen = with_path_velocities(plan.best(), *pairs, cfg.path_velocity)
                     plan_start, self._goal_changed = t, False
-                due = (t - plan_start) // self.planner.stride + 1 + cfg.lookahead
-                waypoint = chosen[:, min(due, self.planner.horizon - 1)]
+                due = due_plan_step(t - plan_start, self.planner.stride, self.planner.horizon, cfg.lookahead)
+                waypoint = chosen[:, due]
                 act = self.executor.act(torch.from_numpy(now), torch.from_numpy(waypoint.astype(np.float32)))
                 act = act.numpy().astype(np.float64)
                 for e in np.nonzero(alive)[0]:
