@@ -12,12 +12,19 @@ def main() -> int:
     parser.add_argument("--host", default="127.0.0.1", help="interface to bind (default %(default)s; 0.0.0.0 for all)")
     parser.add_argument("--port", type=int, default=8080)
     parser.add_argument("--scene", default="maze2d-open")
-    parser.add_argument("--checkpoint", default=None, help="checkpoint dir (default: the scene's shipped one)")
+    parser.add_argument(
+        "--checkpoint",
+        default=None,
+        help="checkpoint dir (default: the scene's shipped one for the playground; maze2d-open: its fast planner)",
+    )
     parser.add_argument("--record", default=None, metavar="PATH.rrd", help="record the whole session to a rerun file")
     parser.add_argument("--rollouts-dir", default="rollouts", help="where every UI rollout is written (%(default)s)")
     parser.add_argument("--recordings-dir", default="recordings", help="where the Record toggle writes (%(default)s)")
     parser.add_argument(
-        "--threads", type=int, default=None, help="torch threads for planning (default: torch's, one per core)"
+        "--threads",
+        type=int,
+        default=None,
+        help="torch threads for planning (default: one per core but one, left to the browser)",
     )
     args = parser.parse_args()
     if args.threads is not None and args.threads < 1:

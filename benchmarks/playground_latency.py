@@ -6,8 +6,13 @@ Starts `python launch.py` as its own process, drives Debian's chromium through p
 the floor `--clicks` times (each an accepted new target, seconds apart) and times each click from
 the mouse event to the first websocket frame that carries the redrawn plan lines
 (`/session/plans`) into the page (the session's cheap preview, if it draws one), and to the
-frame that carries the final plan's status line ("plan: N ms"). Then reads the server process's
-peak resident memory (VmHWM).
+frame that carries the final plan's status line ("plan: N ms"). Those times are taken in this
+process, when playwright delivers the frame events, so they hold its own delivery lag (the
+CDP pipe, a busy 2-core machine); the page's own clock (`PAGE_CLOCK`, performance.now() inside
+the page) times the same click from its pointerdown to the moment the decoded batch carrying the
+lines reaches the page from viser's websocket worker, and to the second animation frame after it
+(the first that can draw them). Then reads
+the server process's peak resident memory (VmHWM).
 
 `--no-browser` times the server's own part instead, in this process: a floor click handed to
 the session (as viser hands it over) to the moment the first plan lines, and the final ones,
@@ -37,6 +42,30 @@ FLAGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
+
+
+PAGE_CLOCK = """
+// The page's own clock (performance.now()), free of playwright's event delivery lag: when the
+// pointer went down, and when each batch of decoded messages reached the page's main thread from
+// viser's websocket worker (whether it holds the plan lines), and when the second animation frame
+// after it began (the first that can draw what the batch changed).
+window.__dog = {down: null, frames: []};
+addEventListener("pointerdown", () => { window.__dog.down = performance.now(); }, true);
+const NativeWorker = window.Worker;
+window.Worker = function (...args) {
+  const worker = new NativeWorker(...args);
+  worker.addEventListener("message", (event) => {
+    const d = event.data;
+    if (!d || d.type !== "message_batch") return;
+    const plans = d.messages.some((m) => m && m.name === "/session/plans");
+    const f = {at: performance.now(), plans: plans, painted: null};
+    window.__dog.frames.push(f);
+    requestAnimationFrame(() => requestAnimationFrame((t) => { f.painted = t; }));
+  });
+  return worker;
+};
+window.Worker.prototype = NativeWorker.prototype;
+"""
 
 
 def peak_rss_mb(pid: int) -> float:
@@ -76,14 +105,17 @@ def main() -> None:
                 break
         frames: list[float] = []
         finals: list[float] = []
+        sent: list[float] = []
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=shutil.which("chromium"), args=FLAGS)
             page = browser.new_page(viewport={"width": 1200, "height": 800})
 
             def on_ws(ws):
                 ws.on("framereceived", lambda payload: _seen(payload, frames, finals))
+                ws.on("framesent", lambda payload: _sent(payload, sent))
 
             page.on("websocket", on_ws)
+            page.add_init_script(PAGE_CLOCK)
             page.goto(f"http://127.0.0.1:{args.port}")
             end = time.time() + 120
             while not frames and time.time() < end:  # the first fan
@@ -91,16 +123,25 @@ def main() -> None:
             page.wait_for_timeout(3000)
             box = page.locator("canvas").first.bounding_box()
             rng = np.random.default_rng(0)
-            latencies, final_latencies = [], []
+            latencies, final_latencies, to_server, in_page, painted = [], [], [], [], []
             for _ in range(args.clicks):
                 u, v = rng.uniform(0.38, 0.62), rng.uniform(0.35, 0.65)
-                n_before, f_before = len(frames), len(finals)
+                n_before, f_before, s_before = len(frames), len(finals), len(sent)
+                page.evaluate("window.__dog.frames = []; window.__dog.down = null")
                 t0 = time.perf_counter()
                 page.mouse.click(box["x"] + box["width"] * u, box["y"] + box["height"] * v)
                 while len(finals) == f_before and time.perf_counter() - t0 < 10:
                     page.wait_for_timeout(2)
                 if len(frames) > n_before:
+                    page.wait_for_timeout(300)  # the page's next frames, after the lines' message
+                    clock = page.evaluate("window.__dog")
+                    arrived = [f for f in clock["frames"] if f["plans"] and f["painted"] is not None]
+                    if clock["down"] is not None and arrived:
+                        in_page.append(arrived[0]["at"] - clock["down"])
+                        painted.append(arrived[0]["painted"] - clock["down"])
                     latencies.append(1000 * (frames[n_before] - t0))
+                    if len(sent) > s_before:
+                        to_server.append(1000 * (sent[s_before] - t0))
                 if len(finals) > f_before:
                     final_latencies.append(1000 * (finals[f_before] - t0))
                 page.wait_for_timeout(1500)  # let the worker go idle between clicks
@@ -113,7 +154,7 @@ def main() -> None:
     finally:
         server.terminate()
         server.wait(timeout=30)
-    lat, final = np.array(latencies), np.array(final_latencies)
+    lat, final, out = np.array(latencies), np.array(final_latencies), np.array(to_server)
     report = {
         "clicks": args.clicks,
         "answered": len(lat),
@@ -123,11 +164,28 @@ def main() -> None:
         "final_p50_ms": float(np.percentile(final, 50)) if len(final) else None,
         "final_p95_ms": float(np.percentile(final, 95)) if len(final) else None,
         "server_peak_rss_mb": rss,
+        "page_clock_p50_ms": float(np.percentile(in_page, 50)) if in_page else None,
+        "page_clock_p95_ms": float(np.percentile(in_page, 95)) if in_page else None,
+        "page_painted_p50_ms": float(np.percentile(painted, 50)) if painted else None,
+        "page_painted_p95_ms": float(np.percentile(painted, 95)) if painted else None,
+        "click_sent_p50_ms": float(np.percentile(out, 50)) if len(out) else None,
+        "click_sent_p95_ms": float(np.percentile(out, 95)) if len(out) else None,
     }
     print(
         f"click -> first plan lines in the browser: p50 {report['p50_ms']:.0f} ms, p95 {report['p95_ms']:.0f} ms "
         f"({len(lat)}/{args.clicks} clicks answered); launch.py peak RSS {rss:.0f} MB"
     )
+    if in_page:
+        print(
+            f"  the page's own clock, pointerdown -> the lines reach the page: p50 {report['page_clock_p50_ms']:.0f} ms, "
+            f"p95 {report['page_clock_p95_ms']:.0f} ms; -> the second animation frame after it: "
+            f"p50 {report['page_painted_p50_ms']:.0f} ms, p95 {report['page_painted_p95_ms']:.0f} ms"
+        )
+    if len(out):
+        print(
+            f"  of which click -> the page sends the pointer event: p50 {report['click_sent_p50_ms']:.0f} ms, "
+            f"p95 {report['click_sent_p95_ms']:.0f} ms"
+        )
     if len(final):
         print(
             f"click -> final plan (the Sampler panel's settings): p50 {report['final_p50_ms']:.0f} ms, "
@@ -200,6 +258,13 @@ def server_side(args: argparse.Namespace) -> None:
                 indent=2,
             )
         )
+
+
+def _sent(payload, sent: list[float]) -> None:
+    """Note when the page sends a floor click (viser's ScenePointerMessage) to the server."""
+    data = payload if isinstance(payload, bytes) else payload.encode()
+    if b"ScenePointerMessage" in data:
+        sent.append(time.perf_counter())
 
 
 def _seen(payload, frames: list[float], finals: list[float]) -> None:

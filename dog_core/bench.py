@@ -67,6 +67,13 @@ def default_configs(samples: int) -> list[BenchConfig]:
             "5 DDIM steps through the model",
         ),
         BenchConfig(
+            "warm-ddim10-s0.67",
+            replace(s, method="ddim", steps=10, scale=0.0667, warm_fraction=0.5),
+            warm_start=True,
+            note="warm-ddim10 with guidance at 2/3 of each scenario's scale (zero-shot 0.2; the fast planner's "
+            "best, README: 'The fast planner')",
+        ),
+        BenchConfig(
             "warm-ddim10-f0.2",
             replace(s, method="ddim", steps=10, scale=0.1, warm_fraction=0.2),
             warm_start=True,

@@ -135,7 +135,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
     p_loop = {**common, **({"steps": args.planner_steps} if args.planner_steps is not None else {})}
     e_loop = {**common, **({"steps": args.executor_steps} if args.executor_steps is not None else {})}
     shape = {k: v for k, v in (("horizon", args.horizon), ("stride", args.stride)) if v is not None}
-    planner_cfg = replace(planner_cfg, loop=replace(planner_cfg.loop, **p_loop), **shape)
+    net = {
+        k: v
+        for k, v in (("dim", args.dim), ("dim_mults", args.dim_mults), ("activation", args.activation))
+        if v is not None
+    }
+    planner_cfg = replace(planner_cfg, loop=replace(planner_cfg.loop, **p_loop), unet=replace(planner_cfg.unet, **net))
+    planner_cfg = replace(planner_cfg, **shape)
     executor_cfg = replace(executor_cfg, loop=replace(executor_cfg.loop, **e_loop))
     dataset = union_of([load_offline_dataset(i.strip()) for i in dataset_id.split(",") if i.strip()])
     print(f"dataset {dataset.dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}")
@@ -618,6 +624,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", required=True, help="checkpoint directory (resumes if it holds a run)")
     tr.add_argument("--horizon", type=int, default=None, help="plan steps (default: the scene's)")
     tr.add_argument("--stride", type=int, default=None, help="env steps per plan step (default: the scene's)")
+    tr.add_argument("--dim", type=int, default=None, help="planner U-Net channels at its first level (default 16)")
+    tr.add_argument("--dim-mults", type=int, nargs="+", default=None, help="planner U-Net level widths (default 1 2 4)")
+    tr.add_argument("--activation", choices=("mish", "silu"), default=None, help="planner U-Net activation (mish)")
     tr.add_argument("--planner-only", action="store_true")
     tr.add_argument("--executor-only", action="store_true")
     tr.add_argument(

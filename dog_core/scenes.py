@@ -50,6 +50,9 @@ class Scene:
     """N, the planner's noise schedule length."""
     train_steps: tuple[int, int] = (12_000, 20_000)
     """Default training steps of (planner, executor), sized for the time budget on 2 CPU cores."""
+    fast_checkpoint: str | None = None
+    """A shipped checkpoint (under assets/checkpoints) with a planner made for interactive replanning,
+    which the playground loads instead of the default; None: the playground uses the default too."""
 
     @property
     def state_dim(self) -> int:
@@ -59,6 +62,11 @@ class Scene:
     def checkpoint_dir(self) -> Path:
         """Where the shipped default model for this scene lives."""
         return ASSETS / "checkpoints" / self.name
+
+    @property
+    def playground_checkpoint_dir(self) -> Path:
+        """The model the playground loads: the fast one where the scene ships one (README: "The fast planner")."""
+        return ASSETS / "checkpoints" / self.fast_checkpoint if self.fast_checkpoint else self.checkpoint_dir
 
     def dim_index(self, name: str) -> int:
         """Index of a named state dim, with an error listing the valid names."""
@@ -80,6 +88,7 @@ def _maze_scene(layout: str) -> Scene:
         default_dataset_id=f"dog/maze2d-{layout}-v0",
         make_env=make_env,
         layout=layout,
+        fast_checkpoint="maze2d-open-fast" if layout == "open" else None,
     )
 
 

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +22,18 @@ from dog_core.recording import RerunRecorder
 from dog_core.scenes import get_scene
 from playground.session import Session, Shared
 from playground.world_meshes import WALL_RGB, floor_mesh, geoms_mesh
+
+
+def load_models(directory, hint: str):
+    """The planner and executor, loaded on a short-lived thread so that the main thread never runs a
+    torch op. Why: once the main thread has entered one of torch's OpenMP (libgomp) parallel regions,
+    torch on every other thread runs ~2.5x slower here, and the sessions plan on worker threads
+    (measured: one 64-plan DDIM-10 plan 450 ms on a worker after a single small matmul on the main
+    thread, against 150-200 ms without; README, "Interactive-rate replanning")."""
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="load-models") as pool:
+        return pool.submit(
+            lambda: (DiffusionPlanner.load(directory, hint=hint), load_executor(directory, hint=hint))
+        ).result()
 
 
 @dataclass(frozen=True)
@@ -37,7 +51,15 @@ class PlaygroundConfig:
     recordings_dir: str = "recordings"
     """Where the UI's Record toggle writes its timestamped files."""
     threads: int | None = None
-    """torch's intra-op threads for planning; None leaves torch's default (one per core)."""
+    """torch's intra-op threads for planning; None: one per core but one (`default_threads`)."""
+
+
+def default_threads() -> int:
+    """One torch thread per core but one, which is left to the browser and the websocket. Why: torch's
+    OpenMP threads spin between the many small ops of a plan, and on 2 cores a page on the same machine
+    then starves (measured with benchmarks/playground_latency.py: click to first lines 348 ms p50 and
+    the final plan 2267 ms with 2 threads, 158 / 469 ms with 1)."""
+    return max(1, (os.cpu_count() or 2) - 1)
 
 
 class Playground:
@@ -45,11 +67,10 @@ class Playground:
 
     def __init__(self, config: PlaygroundConfig) -> None:
         scene = get_scene(config.scene)
-        if config.threads is not None:
-            import torch
+        import torch
 
-            torch.set_num_threads(config.threads)
-        directory = config.checkpoint or scene.checkpoint_dir
+        torch.set_num_threads(config.threads or default_threads())
+        directory = config.checkpoint or scene.playground_checkpoint_dir
         hint = TRAIN_HINT.format(scene=scene.name, dataset=scene.default_dataset_id, out=directory)
         self.sessions: dict[int, object] = {}
         self._stopped = False
@@ -57,7 +78,7 @@ class Playground:
             self._init_hopper(config, scene, directory, hint)
             return
         layout = get_layout(scene.layout)
-        planner = DiffusionPlanner.load(directory, hint=hint)
+        planner, executor = load_models(directory, hint)
         model = PointMazeEnv(layout).model
 
         def make_recorder(path: Path, name: str) -> RerunRecorder:
@@ -80,7 +101,7 @@ class Playground:
         self.shared = Shared(
             layout=layout,
             planner=planner,
-            executor=load_executor(directory, hint=hint),
+            executor=executor,
             plan_lock=threading.Lock(),
             make_recorder=make_recorder,
             rollouts_dir=Path(config.rollouts_dir),
@@ -98,7 +119,7 @@ class Playground:
         from dog_core.recording import HopperRecorder
         from playground.hopper_session import HopperSession, HopperShared
 
-        planner = DiffusionPlanner.load(directory, hint=hint)
+        planner, executor = load_models(directory, hint)
         env = scene.make_env()
         model = env.unwrapped.model
 
@@ -116,7 +137,7 @@ class Playground:
                 print(f"warning: {e}; the playground runs without recording", file=sys.stderr)
         self.shared = HopperShared(
             planner=planner,
-            executor=load_executor(directory, hint=hint),
+            executor=executor,
             plan_lock=threading.Lock(),
             make_recorder=make_recorder,
             rollouts_dir=Path(config.rollouts_dir),

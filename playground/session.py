@@ -34,12 +34,15 @@ from playground.session_recording import SessionRecording
 from playground.world_meshes import ray_floor_hit, screen_ray
 
 PLAN_Z = 0.02
-DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.1, through_model=True)
-"""The Sampler panel's initial values. `python -m dog_core bench` found no configuration under
-100 ms that keeps the paper-faithful reference's success (README, "Interactive-rate
-replanning"), so the default is the quickest one that stays close on to-destination (DDIM 10,
-gradient through the model, ~650-820 ms for 64 plans cold, about half that for warm replans
-while running); the panel offers the fast ones."""
+DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.07, through_model=True)
+"""The Sampler panel's initial values: `python -m dog_core bench` on the playground's fast planner
+found `warm-ddim10-s0.67` the fastest configuration within 3 points of the paper-faithful
+reference (README, "Interactive-rate replanning": DDIM 10 through the model, warm replans
+re-noised to 50%, guidance at 2/3 of each scenario's scale; ~90 ms per 64-plan warm replan,
+~200 ms for a new goal's cold plan). Its scale 0.0667 is rounded to the slider's step."""
+PRESET_SCALE = DEFAULT_SAMPLER.scale / 0.1
+"""A preset sets its scenario's scale times this. The scenarios' scales were measured with the
+default planner at a configuration scale of 0.1; the bench runs each scenario at this share of it."""
 PREVIEW = SamplerSettings(method="ddim", steps=3, scale=0.3, through_model=False)
 """A new goal is answered twice: first by this cheap sampler (3 DDIM steps, gradient on x0_hat,
 ~110 ms for 64 plans: the bench's `ddim3-x0` at twice its scale, whose chosen plan passed within
@@ -282,7 +285,7 @@ class Session(RolloutControls):
         name = self.preset.value
         if name in PRESETS:
             rows = gr.rows_from_spec(PRESETS[name], self.dims)
-            self.scale.value = SCENARIOS[name].scale  # the scale and warm starts it is measured with
+            self.scale.value = round(SCENARIOS[name].scale * PRESET_SCALE, 2)  # as the bench measures it
             self.warm.value = SCENARIOS[name].warm_start
             self._edit_rows(lambda _: rows)
             self.preset.value = name

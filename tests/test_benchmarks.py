@@ -45,3 +45,15 @@ def test_hopper_height_tiny_reports_every_row(tmp_path):
     for r in rows:
         assert r["steps_mean"] == 40 and 0.7 < r["height_mean"] < 2.0 and abs(r["speed_mean"]) < 5
     assert "| +0.50 | pitch +0.08 |" in proc.stdout  # the biased-expert probe ran
+
+
+def test_fast_planner_tiny_compares_both_shipped_planners(tmp_path):
+    out = tmp_path / "fast.json"
+    proc = _run_tiny("fast_planner.py", out)
+    rows = json.loads(out.read_text())["rows"]
+    assert [Path(r["checkpoint"]).name for r in rows] == ["maze2d-open", "maze2d-open-fast"]
+    for r in rows:
+        assert r["step_ms"] > 0 and r["parameters"] > 0
+        (cell,) = r["fractions"].values()
+        assert cell["warm_replan_ms"] > 0 and 0.0 <= cell["zero-shot"] <= 1.0
+    assert rows[1]["parameters"] < rows[0]["parameters"] and "| maze2d-open-fast |" in proc.stdout

@@ -94,3 +94,39 @@ def test_shift_plans_extends_each_named_position_velocity_pair():
     out = shift_plans(plans, 2, ((0, 2), (1, 3)), 0.008)
     np.testing.assert_allclose(out[0, :, 0], 1.0 + 0.008 * np.arange(2, 6), rtol=1e-6)
     np.testing.assert_allclose(out[0, :, 1], 0.5)
+
+
+def test_the_fast_planner_is_small_and_says_what_it_is():
+    scene = get_scene("maze2d-open")
+    fast = DiffusionPlanner.load(scene.playground_checkpoint_dir)
+    assert scene.playground_checkpoint_dir != scene.checkpoint_dir  # the playground's own model
+    for path in scene.playground_checkpoint_dir.iterdir():
+        assert path.stat().st_size < 10 * 1024 * 1024, path
+    unet = fast.meta["unet"]
+    assert unet["activation"] == "silu" and unet["dim_mults"] == [1, 2] and fast.meta["train_steps"] >= 10_000
+    assert fast.meta["dataset_id"] == "dog/maze2d-open-v0" and (fast.horizon, fast.stride) == (64, 2)
+
+
+def test_the_fast_planner_keeps_zero_shot_in_closed_loop():
+    """The playground's planner must still find the way round a wall it never saw, with its own
+    sampler (warm DDIM 10 through the model at 2/3 of the scenario's scale, 0.2: 97% of 100 episodes
+    in the bench, README); unguided it mostly fails."""
+    from dataclasses import replace
+
+    from dog_core.envs import get_layout
+    from dog_core.evaluation.evaluate import evaluate_scenario
+    from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
+    from dog_core.models.executor import load_executor
+    from dog_core.planning.agent import AgentConfig
+
+    scene = get_scene("maze2d-open")
+    fast = DiffusionPlanner.load(scene.playground_checkpoint_dir)
+    executor = load_executor(scene.playground_checkpoint_dir)
+    sc = SCENARIOS["zero-shot"]
+    settings = SamplerSettings(samples=8, method="ddim", steps=10, scale=0.2, warm_fraction=0.5)
+    agent = AgentConfig(replan_every=12, max_steps=400, warm_start=True)
+    rate = {}
+    for name, s in (("guided", settings), ("unguided", replace(settings, scale=0.0))):
+        out = evaluate_scenario(fast, executor, get_layout("open"), sc, 20, PAPER_START, s, agent)
+        rate[name] = out.metrics["success_rate"]
+    assert rate["guided"] >= 0.8 and rate["guided"] >= rate["unguided"] + 0.3, rate

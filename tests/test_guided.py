@@ -1,4 +1,5 @@
-"""Guided sampling steers the shipped planner; non-finite goals are contained; the agent closes the loop.
+"""Guided sampling steers the shipped planners (the default and the playground's fast one); non-finite
+goals are contained; the agent closes the loop.
 
 Statistical claims use fixed seeds and margins that a flipped sign or a broken scale would miss.
 """
@@ -28,10 +29,12 @@ FAST = SamplerSettings(samples=48, method="ddim", steps=15, scale=0.1)
 CENTRE = np.array([3.0, 3.0])
 
 
-@pytest.fixture(scope="module")
-def planner() -> DiffusionPlanner:
+@pytest.fixture(scope="module", params=["default", "fast"])
+def planner(request) -> DiffusionPlanner:
     torch.set_num_threads(2)
-    return DiffusionPlanner.load(SCENE.checkpoint_dir)
+    return DiffusionPlanner.load(
+        SCENE.checkpoint_dir if request.param == "default" else SCENE.playground_checkpoint_dir
+    )
 
 
 def ends(plan):
@@ -45,7 +48,9 @@ def test_reach_guidance_beats_unguided(planner):
     d_g = np.linalg.norm(ends(guided) - 5.0, axis=1)
     d_u = np.linalg.norm(ends(unguided) - 5.0, axis=1)
     assert d_g.mean() < 0.4 * d_u.mean(), (d_g.mean(), d_u.mean())
-    assert (d_g < 0.5).mean() >= 0.8
+    # Open loop at scale 0.1 the default planner puts 0.875 of its plans within 0.5 of the target, the
+    # fast one 0.75 (its few misses stop short; closed loop it reaches as often: test_fast_replanning).
+    assert (d_g < 0.5).mean() >= (0.8 if planner.meta["unet"]["dim_mults"] == [1, 2, 4] else 0.7)
     # Energies are reported per term and the chosen plan has the lowest total.
     assert set(guided.terms) == {"reach"} and guided.chosen[0] == np.argmin(guided.energy[0])
 

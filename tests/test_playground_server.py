@@ -17,6 +17,7 @@ from viser_client import ViserTestClient, free_port
 from dog_core.evaluation.scenarios import SCENARIOS
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
+from playground.session import PRESET_SCALE
 
 
 @pytest.fixture(scope="module")
@@ -120,10 +121,11 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
         assert client.position("/session/agent")[:2] != tuple(session.start[:2])
         client.press("Reset")
         assert client.wait(lambda: session.env_step == 0, 20)
-        # A preset sets the scenario's goal and the guidance scale it is measured with.
+        # A preset sets the scenario's goal and its guidance scale at the bench's share (PRESET_SCALE).
         client.set_gui("Preset", "direction")
         assert client.wait(lambda: session.spec_text.value == SCENARIOS["direction"].goal, 20)
-        assert client.wait(lambda: client.gui_value("Guidance scale") == SCENARIOS["direction"].scale, 20)
+        want = round(SCENARIOS["direction"].scale * PRESET_SCALE, 2)
+        assert client.wait(lambda: client.gui_value("Guidance scale") == pytest.approx(want), 20)
     finally:
         client.close()
     assert client.wait(lambda: len(app.sessions) == 0, 20), "a closed tab's session was never dropped"

@@ -31,6 +31,9 @@ class UnetConfig:
     """GroupNorm groups; must divide every level's channel count."""
     extra_inputs: int = 0
     """Input channels beyond the state (e.g. kinematic residuals); the output is the state."""
+    activation: str = "mish"
+    """'mish' (Diffuser's) or 'silu': SiLU's forward + backward costs ~5x less than Mish's here,
+    and Mish was ~28% of a guided step through the network (README: "The fast planner")."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dim_mults", tuple(int(m) for m in self.dim_mults))
@@ -41,6 +44,8 @@ class UnetConfig:
                 raise DogError(
                     f"GroupNorm groups={self.groups} must divide every level's channels (dim*mult={self.dim * m})"
                 )
+        if self.activation not in ACTIVATIONS:
+            raise DogError(f"activation must be one of {tuple(ACTIVATIONS)}, got {self.activation!r}")
         if self.kernel_size % 2 == 0:
             raise DogError(f"kernel_size must be odd, got {self.kernel_size}")
 
@@ -65,6 +70,9 @@ class Mish(nn.Module):
         return x - 2 * x / (e * (e + 2) + 2)
 
 
+ACTIVATIONS = {"mish": Mish, "silu": nn.SiLU}
+
+
 class SinusoidalEmbedding(nn.Module):
     def __init__(self, dim: int) -> None:
         super().__init__()
@@ -80,18 +88,18 @@ class SinusoidalEmbedding(nn.Module):
 class ConvBlock(nn.Sequential):
     """Conv1d -> GroupNorm -> Mish."""
 
-    def __init__(self, c_in: int, c_out: int, kernel: int, groups: int) -> None:
-        super().__init__(nn.Conv1d(c_in, c_out, kernel, padding=kernel // 2), nn.GroupNorm(groups, c_out), Mish())
+    def __init__(self, c_in: int, c_out: int, kernel: int, groups: int, act: type[nn.Module]) -> None:
+        super().__init__(nn.Conv1d(c_in, c_out, kernel, padding=kernel // 2), nn.GroupNorm(groups, c_out), act())
 
 
 class ResidualTemporalBlock(nn.Module):
     """Two conv blocks; the time embedding is added after the first."""
 
-    def __init__(self, c_in: int, c_out: int, embed_dim: int, kernel: int, groups: int) -> None:
+    def __init__(self, c_in: int, c_out: int, embed_dim: int, kernel: int, groups: int, act: type[nn.Module]) -> None:
         super().__init__()
-        self.block0 = ConvBlock(c_in, c_out, kernel, groups)
-        self.block1 = ConvBlock(c_out, c_out, kernel, groups)
-        self.time_mlp = nn.Sequential(Mish(), nn.Linear(embed_dim, c_out))
+        self.block0 = ConvBlock(c_in, c_out, kernel, groups, act)
+        self.block1 = ConvBlock(c_out, c_out, kernel, groups, act)
+        self.time_mlp = nn.Sequential(act(), nn.Linear(embed_dim, c_out))
         self.residual = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else nn.Identity()
 
     def forward(self, x: torch.Tensor, t_emb: torch.Tensor) -> torch.Tensor:
@@ -108,8 +116,9 @@ class TemporalUnet(nn.Module):
         c = config
         dims = [c.state_dim + c.extra_inputs] + [c.dim * m for m in c.dim_mults]
         embed = c.dim
+        act = ACTIVATIONS[c.activation]
         self.time_embed = nn.Sequential(
-            SinusoidalEmbedding(embed), nn.Linear(embed, embed * 4), Mish(), nn.Linear(embed * 4, embed)
+            SinusoidalEmbedding(embed), nn.Linear(embed, embed * 4), act(), nn.Linear(embed * 4, embed)
         )
         k, g = c.kernel_size, c.groups
         n = len(c.dim_mults)
@@ -119,27 +128,28 @@ class TemporalUnet(nn.Module):
             self.downs.append(
                 nn.ModuleList(
                     [
-                        ResidualTemporalBlock(d_in, d_out, embed, k, g),
-                        ResidualTemporalBlock(d_out, d_out, embed, k, g),
+                        ResidualTemporalBlock(d_in, d_out, embed, k, g, act),
+                        ResidualTemporalBlock(d_out, d_out, embed, k, g, act),
                         nn.Conv1d(d_out, d_out, 3, stride=2, padding=1) if not last else nn.Identity(),
                     ]
                 )
             )
         mid = dims[-1]
-        self.mid1 = ResidualTemporalBlock(mid, mid, embed, k, g)
-        self.mid2 = ResidualTemporalBlock(mid, mid, embed, k, g)
+        self.mid1 = ResidualTemporalBlock(mid, mid, embed, k, g, act)
+        self.mid2 = ResidualTemporalBlock(mid, mid, embed, k, g, act)
         self.ups = nn.ModuleList()
         for d_in, d_out in reversed(list(zip(dims[1:-1], dims[2:]))):
             self.ups.append(
                 nn.ModuleList(
                     [
-                        ResidualTemporalBlock(d_out * 2, d_in, embed, k, g),
-                        ResidualTemporalBlock(d_in, d_in, embed, k, g),
+                        ResidualTemporalBlock(d_out * 2, d_in, embed, k, g, act),
+                        ResidualTemporalBlock(d_in, d_in, embed, k, g, act),
                         nn.ConvTranspose1d(d_in, d_in, 4, stride=2, padding=1),
                     ]
                 )
             )
-        self.final = nn.Sequential(ConvBlock(c.dim, c.dim, k, g), nn.Conv1d(c.dim, c.state_dim, 1))
+        top = dims[1]  # the first level's channels, what the last up-sampling returns
+        self.final = nn.Sequential(ConvBlock(top, top, k, g, act), nn.Conv1d(top, c.state_dim, 1))
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, extra: torch.Tensor | None = None) -> torch.Tensor:
         if extra is not None:

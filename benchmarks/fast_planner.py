@@ -1,0 +1,111 @@
+"""The playground's fast maze planner against the default one, side by side in one run.
+
+    python benchmarks/fast_planner.py [--episodes 100] [--json OUT] [--tiny]
+
+Per checkpoint (the default `assets/checkpoints/maze2d-open` and the fast
+`assets/checkpoints/maze2d-open-fast`, or `--checkpoints A B ...`): its U-Net, one guided step's
+network cost (forward + backward to the input, 64 plans x horizon 64, what a step through the
+model costs), the latency of one warm 64-plan replan from the maze centre towards the zero-shot
+goal (evaluate's sampler: DDIM 10 through the model, re-noised to each `--warm-fractions` of the
+schedule), and the closed-loop success of `--episodes` zero-shot and to-destination episodes
+with that sampler (8 plans per episode, as `evaluate` and `bench`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dog_core.envs import get_layout
+from dog_core.evaluation.evaluate import evaluate_scenario
+from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
+from dog_core.goals import parse_goal
+from dog_core.models.executor import load_executor
+from dog_core.planning.agent import AgentConfig
+from dog_core.planning.guided import SamplerSettings, sample_plans
+from dog_core.planning.planner import DiffusionPlanner
+from dog_core.scenes import get_scene
+
+
+def step_cost_ms(planner: DiffusionPlanner, samples: int, repeats: int) -> float:
+    """Median wall time of one network forward + backward to its input (a guided step's network part)."""
+    x = torch.randn(samples, planner.horizon, planner.state_dim)
+
+    def once() -> float:
+        t0 = time.perf_counter()
+        x_in = x.clone().requires_grad_(True)
+        out = planner.diffusion.x0_hat(planner.model, x_in, 500)
+        torch.autograd.grad(out.square().sum(), x_in)
+        return time.perf_counter() - t0
+
+    once()
+    return 1000 * float(np.median([once() for _ in range(repeats)]))
+
+
+def measure(directory: str, episodes: int, fractions: list[float], samples: int, repeats: int) -> dict:
+    planner, executor = DiffusionPlanner.load(directory), load_executor(directory)
+    sc = SCENARIOS["zero-shot"]
+    goal = parse_goal(sc.goal, planner.state_dims)
+    start = np.array([3.0, 3.0, 0.0, 0.0], np.float32)
+    cold = SamplerSettings(samples=samples, method="ddim", steps=10, scale=sc.scale)
+    init = sample_plans(planner, goal, start, cold, seed=0).plans
+    row = {
+        "checkpoint": directory,
+        "unet": planner.meta["unet"],
+        "parameters": planner.meta.get("parameters"),
+        "step_ms": step_cost_ms(planner, samples, repeats),
+        "fractions": {},
+    }
+    for f in fractions:
+        warm = replace(cold, warm_fraction=f)
+        times = [sample_plans(planner, goal, start, warm, seed=i, init=init).seconds for i in range(repeats + 1)]
+        cell = {"warm_replan_ms": 1000 * float(np.median(times[1:]))}
+        for name in ("zero-shot", "to-destination"):
+            s = SCENARIOS[name]
+            settings = SamplerSettings(samples=8, method="ddim", steps=10, scale=s.scale, warm_fraction=f)
+            agent = AgentConfig(replan_every=12, max_steps=400, warm_start=True)
+            out = evaluate_scenario(planner, executor, get_layout("open"), s, episodes, PAPER_START, settings, agent)
+            cell[name] = out.metrics["success_rate"]
+        row["fractions"][str(f)] = cell
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    scene = get_scene("maze2d-open")
+    parser.add_argument(
+        "--checkpoints", nargs="+", default=[str(scene.checkpoint_dir), str(scene.playground_checkpoint_dir)]
+    )
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--warm-fractions", type=float, nargs="+", default=[0.5, 0.3])
+    parser.add_argument("--json", default=None)
+    parser.add_argument("--tiny", action="store_true", help="a seconds-long run (the test suite's)")
+    args = parser.parse_args()
+    samples, repeats = (8, 2) if args.tiny else (64, 10)
+    episodes = 2 if args.tiny else args.episodes
+    fractions = args.warm_fractions[:1] if args.tiny else args.warm_fractions
+    rows = [measure(d, episodes, fractions, samples, repeats) for d in args.checkpoints]
+    print(f"{samples} plans x horizon 64, {torch.get_num_threads()} torch threads; {episodes} episodes per cell")
+    print()
+    print("| checkpoint | U-Net | params | step ms | warm | replan ms | zero-shot | to-destination |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        u = r["unet"]
+        net = f"dim {u['dim']}, mults {tuple(u['dim_mults'])}, {u.get('activation', 'mish')}"
+        for f, c in r["fractions"].items():
+            print(
+                f"| {Path(r['checkpoint']).name} | {net} | {r['parameters']:,} | {r['step_ms']:.1f} | {f} | "
+                f"{c['warm_replan_ms']:.0f} | {100 * c['zero-shot']:.0f}% | {100 * c['to-destination']:.0f}% |"
+            )
+    if args.json:
+        Path(args.json).write_text(json.dumps({"samples": samples, "episodes": episodes, "rows": rows}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
