@@ -26,7 +26,7 @@ import torch
 from dog_core.envs import get_layout
 from dog_core.envs.point_maze import PointMazeEnv
 from dog_core.evaluation.evaluate import evaluate_scenario
-from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
+from dog_core.evaluation.scenarios import BASE_SCALE, PAPER_START, SCENARIOS
 from dog_core.goals import parse_goal
 from dog_core.planning.agent import Agent, AgentConfig
 from dog_core.planning.guided import SamplerSettings, sample_plans
@@ -253,8 +253,7 @@ def run_bench(
             lat = replan_latencies(planner, executor, cfg, n_replans)
             res = BenchResult(cfg.name, cfg.note, lat, episodes=n_ep)
             for name in ("to-destination", "zero-shot"):
-                # a configuration's scale is for a scenario measured at 0.1; zero-shot's is 0.3
-                scale = cfg.settings.scale * SCENARIOS[name].scale / 0.1
+                scale = cfg.settings.scale * SCENARIOS[name].scale / BASE_SCALE
                 settings = replace(cfg.settings, samples=8, scale=scale)
                 agent_cfg = AgentConfig(replan_every=12, max_steps=max_steps, warm_start=cfg.warm_start)
                 t1 = time.perf_counter()

@@ -140,8 +140,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
         for k, v in (("dim", args.dim), ("dim_mults", args.dim_mults), ("activation", args.activation))
         if v is not None
     }
-    planner_cfg = replace(planner_cfg, loop=replace(planner_cfg.loop, **p_loop), unet=replace(planner_cfg.unet, **net))
-    planner_cfg = replace(planner_cfg, **shape)
+    planner_cfg = replace(
+        planner_cfg, loop=replace(planner_cfg.loop, **p_loop), unet=replace(planner_cfg.unet, **net), **shape
+    )
     executor_cfg = replace(executor_cfg, loop=replace(executor_cfg.loop, **e_loop))
     dataset = union_of([load_offline_dataset(i.strip()) for i in dataset_id.split(",") if i.strip()])
     print(f"dataset {dataset.dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}")

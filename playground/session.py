@@ -21,7 +21,7 @@ import viser
 
 from dog_core.envs.point_maze import PARTICLE_RADIUS, PointMazeEnv
 from dog_core.errors import DogError
-from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
+from dog_core.evaluation.scenarios import BASE_SCALE, PAPER_START, SCENARIOS
 from dog_core.models.executor import PDController
 from dog_core.planning.agent import AgentConfig, due_plan_step, warm_start_plans
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
@@ -40,12 +40,11 @@ found `warm-ddim10-s0.67` the fastest configuration within 3 points of the paper
 reference (README, "Interactive-rate replanning": DDIM 10 through the model, warm replans
 re-noised to 50%, guidance at 2/3 of each scenario's scale; ~90 ms per 64-plan warm replan,
 ~200 ms for a new goal's cold plan). Its scale 0.0667 is rounded to the slider's step."""
-PRESET_SCALE = DEFAULT_SAMPLER.scale / 0.1
-"""A preset sets its scenario's scale times this. The scenarios' scales were measured with the
-default planner at a configuration scale of 0.1; the bench runs each scenario at this share of it."""
+PRESET_SCALE = DEFAULT_SAMPLER.scale / BASE_SCALE
+"""A preset sets its scenario's scale times this, as the bench runs each scenario for a configuration."""
 PREVIEW = SamplerSettings(method="ddim", steps=3, scale=0.3, through_model=False)
 """A new goal is answered twice: first by this cheap sampler (3 DDIM steps, gradient on x0_hat,
-~110 ms for 64 plans: the bench's `ddim3-x0` at twice its scale, whose chosen plan passed within
+~40 ms for 64 plans with the fast planner: the bench's `ddim3-x0` at twice its scale, whose chosen plan passed within
 0.5 of the target in 92% of 24 open-loop tries from the maze centre, against 79% at its scale),
 drawn at once, then by the Sampler panel's settings, which replace it unless a newer request
 came in first. Seeded, so a preview is the same for the same state and goal."""

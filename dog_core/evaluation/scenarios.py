@@ -14,6 +14,9 @@ import numpy as np
 from dog_core.errors import DogError
 
 PAPER_START = (3.0, 3.0)
+BASE_SCALE = 0.1
+"""A sampler configuration's guidance scale is relative to this: with scale s, each scenario runs at
+s * scenario.scale / BASE_SCALE (the bench's rows, the playground's presets)."""
 SUCCESS_RADIUS = 0.5
 
 

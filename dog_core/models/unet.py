@@ -86,7 +86,7 @@ class SinusoidalEmbedding(nn.Module):
 
 
 class ConvBlock(nn.Sequential):
-    """Conv1d -> GroupNorm -> Mish."""
+    """Conv1d -> GroupNorm -> the activation."""
 
     def __init__(self, c_in: int, c_out: int, kernel: int, groups: int, act: type[nn.Module]) -> None:
         super().__init__(nn.Conv1d(c_in, c_out, kernel, padding=kernel // 2), nn.GroupNorm(groups, c_out), act())
