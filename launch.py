@@ -1,4 +1,4 @@
-"""Start the DOG playground: `python launch.py [--host 127.0.0.1] [--port 8080] [--record PATH.rrd]`."""
+"""Start the DOG playground: `python launch.py [--host 127.0.0.1] [--port 8080] [--record PATH.rrd] [--shadows]`."""
 
 from __future__ import annotations
 
@@ -25,6 +25,9 @@ def main() -> int:
         type=int,
         default=None,
         help="torch threads for planning (default: one per core but one, left to the browser)",
+    )
+    parser.add_argument(
+        "--shadows", action="store_true", help="let the lights cast shadows (costly on a page without a GPU)"
     )
     args = parser.parse_args()
     if args.threads is not None and args.threads < 1:
@@ -54,6 +57,7 @@ def main() -> int:
                 rollouts_dir=args.rollouts_dir,
                 recordings_dir=args.recordings_dir,
                 threads=args.threads,
+                shadows=args.shadows,
             )
         )
     except DogError as e:

@@ -1,6 +1,6 @@
 """Click-to-lines latency of the playground in a real browser, and the server's peak memory.
 
-    python benchmarks/playground_latency.py [--clicks 30] [--port 8091] [--json OUT] [--screenshot PNG] [--threads N]
+    python benchmarks/playground_latency.py [--clicks 30] [--port 8091] [--json OUT] [--screenshot PNG] [--threads N] [--shadows]
 
 Starts `python launch.py` as its own process, drives Debian's chromium through playwright, clicks
 the floor `--clicks` times (each an accepted new target, seconds apart) and times each click from
@@ -82,6 +82,7 @@ def main() -> None:
     parser.add_argument("--json", default=None)
     parser.add_argument("--screenshot", default=None, help="save the page after the clicks (the README's image)")
     parser.add_argument("--threads", type=int, default=None, help="launch.py --threads (torch threads for planning)")
+    parser.add_argument("--shadows", action="store_true", help="launch.py --shadows (the lights cast shadows)")
     parser.add_argument("--no-browser", action="store_true", help="time the server's part only, in this process")
     args = parser.parse_args()
     if args.no_browser:
@@ -93,7 +94,8 @@ def main() -> None:
     tmp = Path("/tmp") / f"dog_latency_{args.port}"
     server = subprocess.Popen(
         [sys.executable, "launch.py", "--port", str(args.port), "--rollouts-dir", str(tmp / "rollouts")]
-        + ([] if args.threads is None else ["--threads", str(args.threads)]),
+        + ([] if args.threads is None else ["--threads", str(args.threads)])
+        + (["--shadows"] if args.shadows else []),
         cwd=root,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,

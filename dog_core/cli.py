@@ -425,10 +425,10 @@ def _cmd_rewards(args: argparse.Namespace) -> int:
     from dog_core.data.hopper import dataset_id_for
     from dog_core.data.loader import load_offline_dataset
     from dog_core.evaluation.hopper import (
-        FASTER,
         LEVEL_CHECKPOINTS,
         LEVELS,
         PAPER_SCORES,
+        REWARD_GOAL,
         evaluate_hopper_scenario,
         normalized_return,
         run_policy,
@@ -446,8 +446,8 @@ def _cmd_rewards(args: argparse.Namespace) -> int:
         if lv not in LEVELS:
             raise DogError(f"unknown level {lv!r}; known: {', '.join(LEVELS)}")
     settings, agent_cfg = _hopper_settings(args)
-    settings = replace(settings, scale=FASTER.scale if args.scale is None else args.scale)
-    goal = replace(FASTER, name="rewards", goal=FASTER.goal if args.goal is None else args.goal)
+    settings = replace(settings, scale=REWARD_GOAL.scale if args.scale is None else args.scale)
+    goal = replace(REWARD_GOAL, goal=REWARD_GOAL.goal if args.goal is None else args.goal)
     parse_goal(goal.goal, scene.state_dims)  # a bad goal fails before anything loads
     env = scene.make_env()
     report, lines = {}, []

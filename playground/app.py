@@ -52,6 +52,9 @@ class PlaygroundConfig:
     """Where the UI's Record toggle writes its timestamped files."""
     threads: int | None = None
     """torch's intra-op threads for planning; None: one per core but one (`default_threads`)."""
+    shadows: bool = False
+    """Let the default lights cast shadows. Off by default: a page rendered without a GPU (chromium
+    falls back to software WebGL) spends ~60 ms more per frame on the shadow passes (README)."""
 
 
 def default_threads() -> int:
@@ -109,6 +112,7 @@ class Playground:
             recorder=recorder,
         )
         self.server = viser.ViserServer(host=config.host, port=config.port, label="DOG Playground")
+        self.server.scene.configure_default_lights(cast_shadow=config.shadows)
         self._session_type = Session
         self._draw_world(layout)
         self.server.on_client_connect(self._connect)
@@ -145,6 +149,7 @@ class Playground:
             recorder=recorder,
         )
         self.server = viser.ViserServer(host=config.host, port=config.port, label="DOG Playground: hopper")
+        self.server.scene.configure_default_lights(cast_shadow=config.shadows)
         self._session_type = HopperSession
         cam = self.server.initial_camera
         cam.look_at, cam.position, cam.up = (0.0, 0.0, 0.8), (0.5, -4.0, 1.4), (0.0, 0.0, 1.0)

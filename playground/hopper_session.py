@@ -1,7 +1,8 @@
 """One browser tab of the hopper scene: the robot in MuJoCo physics, its plan as ghost poses.
 
-Sliders set the weights of two goal terms, forward speed (+ faster, - slower) and torso height
-(+ higher, - lower); presets set them for the paper's four goals. Every change re-samples the
+Sliders set the weights of the goal terms, forward speed (+ faster, - slower), torso height
+(+ higher, - lower) and a stay-up guard (keep the planned torso up); presets set them for the
+paper's four goals. Every change re-samples the
 guided plan distribution from the current state: the chosen plan is drawn as a row of ghost poses
 (planned states through forward kinematics) and every plan's torso path as a thin line coloured by
 energy. Run steps the physics in real time, replanning every few steps; a fall ends the run.
@@ -13,6 +14,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import gymnasium as gym
 import mujoco
@@ -24,8 +26,9 @@ import viser
 from dog_core.envs.episodes import HopperEpisodes
 from dog_core.envs.hopper_pose import HopperPoser
 from dog_core.errors import DogError
-from dog_core.evaluation.hopper import HOPPER_SCENARIOS
+from dog_core.evaluation.hopper import HOPPER_SCENARIOS, STAY_UP_Z
 from dog_core.goals import parse_goal
+from dog_core.goals.terms import Bound, Extremize
 from dog_core.planning.agent import due_plan_step
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.recording import RerunRecorder, energy_colors
@@ -35,31 +38,47 @@ from playground.rollout_controls import RolloutControls
 from playground.session_recording import SessionRecording
 
 
-def slider_weights(goal: str) -> tuple[float, float]:
-    """(speed weight, height weight) of a goal made of maximize / minimize terms on vx and z:
-    `maximize:vx` is (1, 0), `minimize:z,w=0.5` is (0, -0.5)."""
-    w = {"vx": 0.0, "z": 0.0}
+class HopperWeights(NamedTuple):
+    """The goal sliders: speed (+ faster, - slower), height (+ higher, - lower), and the weight of
+    the stay-up guard that keeps the planned torso above `STAY_UP_Z`."""
+
+    speed: float = 0.0
+    height: float = 0.0
+    stay_up: float = 0.0
+
+
+def slider_weights(goal: str) -> HopperWeights:
+    """The sliders for a goal made of maximize / minimize terms on vx and z and the stay-up guard:
+    `maximize:vx` is (1, 0, 0), `minimize:z,w=0.5 ; above:z=1.225,w=100` is (0, -0.5, 100)."""
+    w = {"vx": 0.0, "z": 0.0, "stay_up": 0.0}
     for term in parse_goal(goal, HOPPER.state_dims).terms:
-        dim = getattr(term, "dim", None)
-        if dim not in w:
-            raise DogError(f"the hopper's sliders hold maximize/minimize of vx and z only, not {term.to_spec()!r}")
-        w[dim] += -term.sign * term.weight
-    return w["vx"], w["z"]
+        if isinstance(term, Bound) and term.dim == "z" and term.sign > 0 and term.level == STAY_UP_Z:
+            w["stay_up"] += term.weight
+        elif isinstance(term, Extremize) and term.dim in ("vx", "z"):
+            w[term.dim] += -term.sign * term.weight
+        else:
+            raise DogError(
+                "the hopper's sliders hold maximize/minimize of vx and z and "
+                f"above:z={STAY_UP_Z:g} only, not {term.to_spec()!r}"
+            )
+    return HopperWeights(w["vx"], w["z"], w["stay_up"])
 
 
-HOPPER_PRESETS: dict[str, tuple[float, float]] = {n: slider_weights(s.goal) for n, s in HOPPER_SCENARIOS.items()}
-"""(speed weight, height weight) of each preset: the scenarios of `evaluate --scene hopper`."""
+HOPPER_PRESETS: dict[str, HopperWeights] = {n: slider_weights(s.goal) for n, s in HOPPER_SCENARIOS.items()}
+"""The sliders of each preset: the scenarios of `evaluate --scene hopper`."""
 BODY_RGB = (204, 153, 102)
 GHOST_RGB = (235, 235, 255)
 
 
-def hopper_goal_spec(speed: float, height: float) -> str:
-    """The goal text for the two sliders: `maximize:vx,w=0.5 ; minimize:z` and so on."""
+def hopper_goal_spec(weights: HopperWeights) -> str:
+    """The goal text for the sliders: `maximize:vx ; above:z=1.225,w=100` and so on."""
     terms = []
-    for dim, w in (("vx", speed), ("z", height)):
+    for dim, w in (("vx", weights.speed), ("z", weights.height)):
         if abs(w) > 1e-9:
             how = "maximize" if w > 0 else "minimize"
             terms.append(f"{how}:{dim}" + ("" if abs(abs(w) - 1.0) < 1e-9 else f",w={abs(w):g}"))
+    if weights.stay_up > 1e-9:
+        terms.append(Bound(dim="z", level=STAY_UP_Z, dims=HOPPER.state_dims, weight=weights.stay_up).to_spec())
     return " ; ".join(terms)
 
 
@@ -120,6 +139,13 @@ class HopperSession(RolloutControls):
             self.preset = gui.add_dropdown("Preset", ["(custom)", *HOPPER_PRESETS], initial_value="faster")
             self.speed_w = gui.add_slider("Speed weight", -1.0, 1.0, 0.05, 1.0, hint="+ faster, - slower")
             self.height_w = gui.add_slider("Height weight", -1.0, 1.0, 0.05, 0.0, hint="+ higher, - lower")
+            self.stay_up_w = gui.add_slider(
+                "Stay-up weight",
+                *Bound.weight_bounds,
+                10.0,
+                HOPPER_PRESETS["faster"].stay_up,
+                hint=f"keeps the planned torso above {STAY_UP_Z:g} m",
+            )
             self.spec_text = gui.add_markdown("")
         with gui.add_folder("Sampler"):
             self.samples = gui.add_slider("Samples", 2, 64, 2, 16)
@@ -141,7 +167,7 @@ class HopperSession(RolloutControls):
                 aspect=2.0,
             )
         self.preset.on_update(lambda _: self._apply_preset())
-        for h in (self.speed_w, self.height_w):
+        for h in (self.speed_w, self.height_w, self.stay_up_w):
             h.on_update(lambda _: self._on_weights())
         for h in (self.samples, self.steps, self.scale):
             h.on_update(lambda _: self.refresh())
@@ -155,7 +181,8 @@ class HopperSession(RolloutControls):
         if name in HOPPER_PRESETS:
             self._syncing = True
             try:
-                self.speed_w.value, self.height_w.value = HOPPER_PRESETS[name]
+                preset = HOPPER_PRESETS[name]
+                self.speed_w.value, self.height_w.value, self.stay_up_w.value = preset
                 if HOPPER_SCENARIOS[name].scale > 0:  # the scale its scenario is measured with
                     self.scale.value = HOPPER_SCENARIOS[name].scale
             finally:
@@ -165,13 +192,15 @@ class HopperSession(RolloutControls):
     def _on_weights(self) -> None:
         if getattr(self, "_syncing", False):
             return
-        pair = (float(self.speed_w.value), float(self.height_w.value))
-        match = [k for k, v in HOPPER_PRESETS.items() if np.allclose(v, pair)]
+        match = [k for k, v in HOPPER_PRESETS.items() if np.allclose(v, self.weights())]
         self.preset.value = match[0] if match else "(custom)"
         self.refresh()
 
+    def weights(self) -> HopperWeights:
+        return HopperWeights(float(self.speed_w.value), float(self.height_w.value), float(self.stay_up_w.value))
+
     def goal_spec(self) -> str:
-        return hopper_goal_spec(float(self.speed_w.value), float(self.height_w.value))
+        return hopper_goal_spec(self.weights())
 
     def settings(self) -> SamplerSettings:
         return SamplerSettings(

@@ -34,6 +34,25 @@ from playground.session_recording import SessionRecording
 from playground.world_meshes import ray_floor_hit, screen_ray
 
 PLAN_Z = 0.02
+FAN_EVERY = 4
+"""The plan fan draws each plan through every 4th step (and its last): 64 plans x 16 segments
+instead of 64 x 63. A software-rendered page (chromium without a GPU) spends ~0.04 ms per drawn
+segment per frame, so the full fan held each redraw ~120 ms longer (README, "Interactive-rate
+replanning"); the plans are smooth at that resolution, and the chosen plan is drawn in full."""
+
+
+def plan_fan_segments(xy: np.ndarray, every: int = FAN_EVERY) -> np.ndarray:
+    """[N, H, 2] plans -> [N, S, 2, 3] line segments through every `every`-th step and the last."""
+    keep = list(range(0, xy.shape[1], every))
+    if keep[-1] != xy.shape[1] - 1:
+        keep.append(xy.shape[1] - 1)
+    pts = xy[:, keep]
+    seg = np.zeros((xy.shape[0], len(keep) - 1, 2, 3), dtype=np.float32)
+    seg[:, :, 0, :2], seg[:, :, 1, :2] = pts[:, :-1], pts[:, 1:]
+    seg[..., 2] = PLAN_Z
+    return seg
+
+
 DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.07, through_model=True)
 """The Sampler panel's initial values: `python -m dog_core bench` on the playground's fast planner
 found `warm-ddim10-s0.67` the fastest configuration within 3 points of the paper-faithful
@@ -550,19 +569,17 @@ class Session(RolloutControls):
 
     def _draw_plan(self, plan: Plan, status: str | None = None) -> None:
         plans, energy = plan.plans[0], plan.energy[0]
-        n, h, _ = plans.shape
+        n = plans.shape[0]
         xy = plans[:, :, :2]
-        seg = np.zeros((n, h - 1, 2, 3), dtype=np.float32)
-        seg[:, :, 0, :2], seg[:, :, 1, :2] = xy[:, :-1], xy[:, 1:]
-        seg[..., 2] = PLAN_Z
-        colors = np.repeat(energy_colors(energy)[:, None, None, :], h - 1, axis=1).repeat(2, axis=2)
+        seg = plan_fan_segments(xy)
+        colors = np.repeat(energy_colors(energy)[:, None, None, :], seg.shape[1], axis=1).repeat(2, axis=2)
         sc = self.client.scene
         points, cols = seg.reshape(-1, 2, 3), colors.reshape(-1, 2, 3)
         if self.plan_lines is None:
             self.plan_lines = sc.add_line_segments("/session/plans", points, cols, thickness=0.015)
         else:
             self.plan_lines.points, self.plan_lines.colors = points, cols
-        best = seg[plan.chosen[0]]
+        best = plan_fan_segments(xy[plan.chosen[0]][None], every=1)[0]
         sc.add_line_segments(
             "/session/chosen", best + np.array([0, 0, 0.005], np.float32), (255, 255, 255), thickness=0.04
         )

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,3 +60,14 @@ def test_fast_planner_tiny_compares_both_shipped_planners(tmp_path):
         (cell,) = r["fractions"].values()
         assert cell["warm_replan_ms"] > 0 and 0.0 <= cell["zero-shot"] <= 1.0
     assert rows[1]["parameters"] < rows[0]["parameters"] and "| maze2d-open-fast |" in proc.stdout
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium")
+def test_page_render_tiny_times_the_redraw_of_each_scene(tmp_path):
+    out = tmp_path / "render.json"
+    proc = _run_tiny("page_render.py", out)
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["segments"] for r in rows] == [64 * 63, 64 * 16]  # the full fan, then the playground's
+    for r in rows:
+        assert r["updates"] >= 2 and 0 < r["p50_ms"] < 5000, r
+    assert "| the playground: no shadows, thinned fan |" in proc.stdout

@@ -134,6 +134,19 @@ def test_maximize_minimize():
     assert parse_goal("minimize:vx,w=2", DIMS).energy(tr).item() == pytest.approx(4.0)
 
 
+def test_above_below_cost_only_past_the_level():
+    tr = traj((0, 0), (1, 0))
+    tr.data[0, :, 2] = torch.tensor([1.0, 3.0])
+    assert parse_goal("above:vx=0.5", DIMS).energy(tr).item() == 0.0  # inside: a guard, not a pull
+    assert parse_goal("above:vx=2,w=4", DIMS).energy(tr).item() == pytest.approx(4 * (1.0**2) / 2)
+    assert parse_goal("below:vx=2", DIMS).energy(tr).item() == pytest.approx(0.5)
+    tr.grad = None
+    parse_goal("above:vx=2", DIMS).energy(tr).sum().backward()
+    assert tr.grad[0, 0, 2].item() < 0 and tr.grad[0, 1, 2].item() == 0.0  # pushes only the step below
+    g = parse_goal("maximize:vx ; above:vx=1.25,w=100", DIMS)
+    assert parse_goal(g.to_spec(), DIMS).to_spec() == g.to_spec() == "maximize:vx ; above:vx=1.25,w=100"
+
+
 def test_hybrid_goal_is_the_weighted_sum_with_named_terms():
     spec = "reach:x=4,y=4 ; avoid:circle,cx=3,cy=3,r=0.6,w=5 ; avoid:box,x0=1,y0=1,x1=2,y1=2"
     g = parse_goal(spec, DIMS)
@@ -201,6 +214,8 @@ def test_expression_errors_at_evaluation_are_clear():
         ("avoid:circle,cx=3,cy=3", "missing r"),
         ("direction:dx=0,dy=0", "non-zero"),
         ("maximize:", "needs a dim"),
+        ("above:x=1,y=2", "one dim=level"),
+        ("below:z=1", "lacks"),
         ("follow:path=1 2 3", "two numbers"),
         ("reach:x=1,w=inf", "not finite"),
         ("path_length:sign=3", "sign must be"),

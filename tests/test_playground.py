@@ -18,6 +18,7 @@ from viser import SceneClickEvent, SceneRectSelectEvent
 
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
+from playground.session import plan_fan_segments
 from playground.world_meshes import ray_floor_hit, screen_ray
 
 CHROMIUM = shutil.which("chromium")
@@ -46,6 +47,17 @@ def wait_for(predicate, timeout=60.0, every=0.1):
             return True
         time.sleep(every)
     return False
+
+
+def test_the_plan_fan_is_each_plan_through_every_fourth_step_and_its_end():
+    xy = np.random.default_rng(0).normal(size=(3, 64, 2))
+    seg = plan_fan_segments(xy)
+    assert seg.shape == (3, 16, 2, 3)
+    np.testing.assert_allclose(seg[:, 0, 0, :2], xy[:, 0], rtol=1e-6)  # from the plan's start
+    np.testing.assert_allclose(seg[:, -1, 1, :2], xy[:, -1], rtol=1e-6)  # to its end
+    np.testing.assert_allclose(seg[:, 1:, 0], seg[:, :-1, 1])  # one unbroken polyline
+    np.testing.assert_allclose(seg[:, 2, 0, :2], xy[:, 8], rtol=1e-6)
+    assert plan_fan_segments(xy, every=1).shape == (3, 63, 2, 3)
 
 
 def test_goal_rows_are_the_single_source_of_truth():

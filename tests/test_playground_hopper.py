@@ -11,7 +11,7 @@ from viser_client import ViserTestClient, free_port
 from dog_core.errors import DogError
 from dog_core.evaluation.hopper import HOPPER_SCENARIOS
 from playground.app import Playground, PlaygroundConfig
-from playground.hopper_session import HOPPER_PRESETS, hopper_goal_spec, slider_weights
+from playground.hopper_session import HOPPER_PRESETS, HopperWeights, hopper_goal_spec, slider_weights
 
 
 @pytest.fixture(scope="module")
@@ -23,22 +23,25 @@ def app(tmp_path_factory):
 
 
 def test_goal_spec_from_the_sliders():
-    assert hopper_goal_spec(1.0, 0.0) == "maximize:vx"
-    assert hopper_goal_spec(-0.5, 0.25) == "minimize:vx,w=0.5 ; maximize:z,w=0.25"
-    assert hopper_goal_spec(0.0, 0.0) == ""
-    assert slider_weights(hopper_goal_spec(-0.5, 0.25)) == (-0.5, 0.25)  # and back
+    assert hopper_goal_spec(HopperWeights(1.0, 0.0)) == "maximize:vx"
+    assert hopper_goal_spec(HopperWeights(-0.5, 0.25)) == "minimize:vx,w=0.5 ; maximize:z,w=0.25"
+    assert hopper_goal_spec(HopperWeights(1.0, 0.0, 100.0)) == "maximize:vx ; above:z=1.225,w=100"
+    assert hopper_goal_spec(HopperWeights()) == ""
+    w = HopperWeights(-0.5, 0.25, 30.0)
+    assert slider_weights(hopper_goal_spec(w)) == w  # and back
 
 
 def test_presets_are_the_evaluated_scenarios():
     assert HOPPER_PRESETS == {
-        "unguided": (0.0, 0.0),
-        "faster": (1.0, 0.0),
-        "slower": (-1.0, 0.0),
-        "higher": (0.0, 1.0),
-        "lower": (0.0, -1.0),
+        "unguided": (0.0, 0.0, 0.0),
+        "faster": (1.0, 0.0, 100.0),  # with the stay-up guard: asked for speed alone, 8 of 10 fell
+        "slower": (-1.0, 0.0, 0.0),
+        "higher": (0.0, 1.0, 0.0),
+        "lower": (0.0, -1.0, 0.0),
     }
-    with pytest.raises(DogError, match="sliders"):
-        slider_weights("reach:z=1")
+    for spec in ("reach:z=1", "above:z=1.4", "below:z=1.225", "above:vx=1.225"):
+        with pytest.raises(DogError, match="sliders"):
+            slider_weights(spec)
 
 
 def test_presets_replan_and_run_hops_forward(app, tmp_path):
@@ -53,7 +56,8 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
         assert client.position("/hopper/torso_geom") is not None
 
         planned = {}
-        for preset, spec in (("slower", "minimize:vx"), ("faster", "maximize:vx")):  # the page opens on faster
+        faster_spec = HOPPER_SCENARIOS["faster"].goal
+        for preset, spec in (("slower", "minimize:vx"), ("faster", faster_spec)):  # the page opens on faster
             client.set_gui("Preset", preset)
             assert client.wait(lambda s=spec: session.goal_spec() == s, 20)
             scale = HOPPER_SCENARIOS[preset].scale  # a preset sets the scale its scenario is measured with
@@ -69,7 +73,7 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
         assert planned["faster"] > planned["slower"] + 0.2, planned
 
         client.set_gui("Preset", "faster")
-        assert client.wait(lambda: session.goal_spec() == "maximize:vx", 20) and session.worker.wait_idle(60)
+        assert client.wait(lambda: session.goal_spec() == faster_spec, 20) and session.worker.wait_idle(60)
         client.press("Run")
         assert client.wait(lambda: session.env_step >= 150 or not session.running, 120)
         client.press("Pause")

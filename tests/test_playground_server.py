@@ -17,7 +17,7 @@ from viser_client import ViserTestClient, free_port
 from dog_core.evaluation.scenarios import SCENARIOS
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
-from playground.session import PRESET_SCALE
+from playground.session import PRESET_SCALE, plan_fan_segments
 
 
 @pytest.fixture(scope="module")
@@ -58,8 +58,10 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
     client, session = connect(app, set())
     try:
         horizon = session.shared.planner.horizon
+        per_plan = len(plan_fan_segments(np.zeros((1, horizon, 2)))[0])  # the fan's thinned polyline
+        assert per_plan < horizon - 1
         fans = client.line_segments("/session/plans")
-        assert fans[-1].shape[0] == session.settings().samples * (horizon - 1)  # N plans, H-1 segments each
+        assert fans[-1].shape[0] == session.settings().samples * per_plan  # N plans, one polyline each
         x, y = 2.0, 4.0
         assert session.shared.layout.is_free_point(x, y)
         client.click_floor(x, y)
@@ -110,7 +112,7 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
         # A slider typed on the page re-plans with its value (and the fan has that many plans).
         client.set_gui("Samples", 16)
         assert client.wait(lambda: session.samples.value == 16, 20)
-        assert client.wait(lambda: client.line_segments("/session/plans")[-1].shape[0] == 16 * (horizon - 1), 120)
+        assert client.wait(lambda: client.line_segments("/session/plans")[-1].shape[0] == 16 * per_plan, 120)
 
         # Run over the wire: the agent moves in physics and its trail is drawn; Pause stops it.
         client.press("Run")

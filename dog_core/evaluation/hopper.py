@@ -3,6 +3,8 @@
 Every scenario starts from the same standing pose (gymnasium's Hopper-v5 reset, episode e with
 reset seed `seed * 1000 + e`) and steers the same unconditional planner with one goal term:
 faster / slower (maximize / minimize vx), higher / lower (maximize / minimize the torso height z).
+Faster also carries a stay-up guard (`above:z=1.225`): asked only for speed, the hopper trades its
+torso height for it until the torso collapses (8 of 10 episodes fell; with the guard 2 of 20, README).
 An episode ends when the hopper falls (the env's own health test) or after `max_steps`.
 Returns are D4RL-normalised with D4RL's Hopper references.
 """
@@ -40,11 +42,15 @@ class HopperScenario:
     description: str
 
 
+STAY_UP_Z = 1.225
+"""The torso height (m) the stay-up guard keeps plans above; the env's fall line is 0.7."""
+STAY_UP = f"above:z={STAY_UP_Z:g},w=100"
+
 HOPPER_SCENARIOS: dict[str, HopperScenario] = {
     s.name: s
     for s in (
         HopperScenario("unguided", "", 0.0, "the planner's own distribution"),
-        HopperScenario("faster", "maximize:vx", 0.04, "raise the forward speed"),
+        HopperScenario("faster", f"maximize:vx ; {STAY_UP}", 0.04, "raise the forward speed, torso kept up"),
         HopperScenario("slower", "minimize:vx", 0.4, "lower the forward speed"),
         HopperScenario("higher", "maximize:z", 0.1, "raise the torso"),
         HopperScenario("lower", "minimize:z", 0.1, "lower the torso"),
@@ -182,7 +188,8 @@ LEVEL_CHECKPOINTS = {level: f"hopper-{level}" for level in LEVELS}
 (the scenarios' and the playground's) is trained on `speeds`, whose behaviour stands and varies."""
 PAPER_SCORES = {"medium": (52.9, 83.8), "medium-replay": (18.1, 94.2), "medium-expert": (52.5, 111.2)}
 """The paper's (BC, DOG) normalised returns on D4RL's Hopper datasets, for the README's table."""
-FASTER = HOPPER_SCENARIOS["faster"]
+REWARD_GOAL = HopperScenario("rewards", "maximize:vx", 0.04, "towards speed, as the paper's reward rows")
+"""The reward table's goal: speed alone (the guard helps little on those models, README)."""
 
 
 def run_policy(policy, env, episodes: int, seed: int = 0, max_steps: int = 1000) -> dict[str, np.ndarray]:

@@ -25,6 +25,7 @@ import torch
 from dog_core.errors import DogError
 from dog_core.goals.terms import (
     Avoid,
+    Bound,
     Direction,
     Expr,
     Extremize,
@@ -50,6 +51,8 @@ KINDS = (
     "follow",
     "maximize",
     "minimize",
+    "above",
+    "below",
     "expr",
 )
 
@@ -153,6 +156,13 @@ def parse_term(text: str, dims: tuple[str, ...]) -> GoalTerm:
         )
     fields = _fields(kind, body)
     weight = _number(kind, "w", fields.pop("w")) if "w" in fields else 1.0
+    if kind in ("above", "below"):
+        if len(fields) != 1:
+            raise DogError(f"goal term {kind!r} needs one dim=level, e.g. {kind}:z=1.25")
+        ((dim, level),) = fields.items()
+        return Bound(
+            dim=dim, level=_number(kind, dim, level), sign=1.0 if kind == "above" else -1.0, dims=dims, weight=weight
+        )
     if kind in ("reach", "partial"):
         at = fields.pop("at", "end")
         targets = {k: _number(kind, k, v) for k, v in fields.items()}

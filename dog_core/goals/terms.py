@@ -5,7 +5,8 @@ MuJoCo MPC names its cost terms), its parameters, and `energy(traj, history=None
 name state dims (`x`, `vx`), resolved against the scene's state layout when built.
 The paper's goal table maps to: goal as state -> `reach`; partial goal -> `partial`; relative goal
 -> `path_length` (sign +1 stay close, -1 move far); non-specific goal -> `direction`,
-`maximize`/`minimize`; zero-shot new environment -> `avoid`; sequence goal -> `follow`;
+`maximize`/`minimize`; a limit on one dim (the hopper's stay-up guard) -> `above`/`below`;
+zero-shot new environment -> `avoid`; sequence goal -> `follow`;
 anything else -> `expr`.
 """
 
@@ -301,6 +302,37 @@ class Extremize(GoalTerm):
 
 
 @dataclass
+class Bound(GoalTerm):
+    """above / below: the plan's mean squared excess past a level of one dim, zero inside it.
+
+    A guard rather than a pull: `above:z=1.25` costs nothing while the planned torso stays over
+    1.25 m, so beside `maximize:vx` it keeps the hopper from trading its height for speed.
+    """
+
+    kind: ClassVar[str] = "above"
+    weight_bounds: ClassVar[tuple[float, float]] = (0.0, 200.0)
+    dim: str = ""
+    level: float = 0.0
+    sign: float = 1.0  # +1 above, -1 below
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.sign not in (1.0, -1.0):
+            raise DogError(f"bound: sign must be 1 (above) or -1 (below), got {self.sign:g}")
+        self._i = _index(self.dims, self.dim)
+
+    def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
+        return (torch.relu(self.sign * (self.level - traj[..., self._i])) ** 2).mean(1)
+
+    def to_spec(self) -> str:
+        w = "" if self.weight == 1.0 else f",w={self.weight:g}"
+        return f"{'above' if self.sign > 0 else 'below'}:{self.params_spec()}{w}"
+
+    def params_spec(self) -> str:
+        return f"{self.dim}={self.level:g}"
+
+
+@dataclass
 class Expr(GoalTerm):
     """A user-typed expression over the plan's named dims (checked, compiled, never eval'd)."""
 
@@ -322,6 +354,7 @@ class Expr(GoalTerm):
 
 __all__ = [
     "Avoid",
+    "Bound",
     "Box",
     "Circle",
     "Direction",
