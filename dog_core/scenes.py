@@ -120,7 +120,7 @@ HOPPER = Scene(
     kinematic_positions=("z", "pitch", "thigh", "leg"),
     predict="x0",
     diffusion_steps=100,
-    train_steps=(8_000, 10_000),
+    train_steps=(16_000, 10_000),
 )
 """Locomotion plans look 32 env steps (0.26 s, about one hop) ahead at every env step; the
 executor is inverse dynamics over T_a = 4 steps and is handed the plan state 4 steps ahead

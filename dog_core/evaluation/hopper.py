@@ -3,8 +3,9 @@
 Every scenario starts from the same standing pose (gymnasium's Hopper-v5 reset, episode e with
 reset seed `seed * 1000 + e`) and steers the same unconditional planner with one goal term:
 faster / slower (maximize / minimize vx), higher / lower (maximize / minimize the torso height z).
-Faster also carries a stay-up guard (`above:z=1.225`): asked only for speed, the hopper trades its
-torso height for it until the torso collapses (8 of 10 episodes fell; with the guard 2 of 20, README).
+Faster also carries a stay-up guard (`above:z=1.225`): asked only for speed, the 8,000-step planner
+traded its torso height for it until the torso collapsed (8 of 10 episodes fell; with the guard 3
+of 20). The 16,000-step planner shipped now keeps its torso far above the guard at faster's scale.
 An episode ends when the hopper falls (the env's own health test) or after `max_steps`.
 Returns are D4RL-normalised with D4RL's Hopper references.
 """
@@ -50,7 +51,7 @@ HOPPER_SCENARIOS: dict[str, HopperScenario] = {
     s.name: s
     for s in (
         HopperScenario("unguided", "", 0.0, "the planner's own distribution"),
-        HopperScenario("faster", f"maximize:vx ; {STAY_UP}", 0.04, "raise the forward speed, torso kept up"),
+        HopperScenario("faster", f"maximize:vx ; {STAY_UP}", 0.1, "raise the forward speed, torso kept up"),
         HopperScenario("slower", "minimize:vx", 0.4, "lower the forward speed"),
         HopperScenario("higher", "maximize:z", 0.1, "raise the torso"),
         HopperScenario("lower", "minimize:z", 0.1, "lower the torso"),
