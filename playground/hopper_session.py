@@ -2,10 +2,9 @@
 
 Sliders set the weights of the goal terms, forward speed (+ faster, - slower), torso height
 (+ higher, - lower) and a stay-up guard (keep the planned torso up); presets set them for the
-paper's four goals. Every change re-samples the
-guided plan distribution from the current state: the chosen plan is drawn as a row of ghost poses
-(planned states through forward kinematics) and every plan's torso path as a thin line coloured by
-energy. Run steps the physics in real time, replanning every few steps; a fall ends the run.
+paper's four goals. Every change re-samples the guided plan distribution from the current state:
+the chosen plan is drawn as a row of ghost poses (planned states through forward kinematics) and
+every plan's torso path as a thin line coloured by energy. Run steps the physics in real time, replanning every few steps; a fall ends the run.
 """
 
 from __future__ import annotations
