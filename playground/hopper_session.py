@@ -33,7 +33,7 @@ from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.recording import RerunRecorder, energy_colors
 from dog_core.scenes import HOPPER
 from playground.latest_wins import LatestWins
-from playground.rollout_controls import RolloutControls
+from playground.rollout_controls import SECONDS_X, RolloutControls
 from playground.session_recording import SessionRecording
 
 
@@ -164,6 +164,7 @@ class HopperSession(RolloutControls):
                 ),
                 title="forward speed and torso height",
                 aspect=2.0,
+                scales=SECONDS_X,
             )
         self.preset.on_update(lambda _: self._apply_preset())
         for h in (self.speed_w, self.height_w, self.stay_up_w):

@@ -12,6 +12,12 @@ from __future__ import annotations
 import threading
 import time
 
+import viser
+
+SECONDS_X = {"x": viser.uplot.Scale(time=False)}
+"""The `scales` of every live plot: its x axis is the rollout's time in seconds, which uPlot would
+otherwise read as UNIX timestamps (the axis said 1970)."""
+
 
 class RolloutControls:
     running: bool = False

@@ -29,7 +29,7 @@ from dog_core.planning.waypoints import position_velocity_pairs, with_path_veloc
 from dog_core.recording import RerunRecorder, energy_colors
 from dog_core.shapes import Box, Circle
 from playground import goal_rows as gr
-from playground.rollout_controls import RolloutControls
+from playground.rollout_controls import SECONDS_X, RolloutControls
 from playground.session_recording import SessionRecording
 from playground.world_meshes import ray_floor_hit, screen_ray
 
@@ -181,6 +181,7 @@ class Session(RolloutControls):
                 series=(viser.uplot.Series(label="t (s)"), viser.uplot.Series(label="speed (m/s)", stroke="teal")),
                 title="speed",
                 aspect=2.0,
+                scales=SECONDS_X,
             )
         self._term_handles: list = []
         self._param_handles: list = []  # one text box per row: the term's parameters, editable
@@ -712,6 +713,7 @@ class Session(RolloutControls):
             series=tuple(series),
             title="energy of the plan in force (total weighted; terms unweighted)",
             aspect=2.0,
+            scales=SECONDS_X,
         )
 
     def _draw_rollout(self) -> None:
