@@ -4,7 +4,8 @@ Sliders set the weights of the goal terms, forward speed (+ faster, - slower), t
 (+ higher, - lower) and a stay-up guard (keep the planned torso up); presets set them for the
 paper's four goals. Every change re-samples the guided plan distribution from the current state:
 the chosen plan is drawn as a row of ghost poses (planned states through forward kinematics) and
-every plan's torso path as a thin line coloured by energy. Run steps the physics in real time, replanning every few steps; a fall ends the run.
+every plan's torso path as a thin line coloured by energy. Run steps the physics in real time,
+replanning every few steps; a fall ends the run.
 """
 
 from __future__ import annotations
@@ -181,8 +182,7 @@ class HopperSession(RolloutControls):
         if name in HOPPER_PRESETS:
             self._syncing = True
             try:
-                preset = HOPPER_PRESETS[name]
-                self.speed_w.value, self.height_w.value, self.stay_up_w.value = preset
+                self.speed_w.value, self.height_w.value, self.stay_up_w.value = HOPPER_PRESETS[name]
                 if HOPPER_SCENARIOS[name].scale > 0:  # the scale its scenario is measured with
                     self.scale.value = HOPPER_SCENARIOS[name].scale
             finally:
