@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -20,6 +21,8 @@ from dog_core.evaluation.hopper import (
     D4RL_HOPPER_RANDOM,
     HOPPER_SCENARIOS,
     LEVEL_CHECKPOINTS,
+    REWARD_GOAL,
+    HopperScenario,
     evaluate_hopper_scenario,
     normalized_return,
     run_policy,
@@ -122,9 +125,11 @@ def test_guided_plans_move_speed_and_height_the_way_the_goal_asks(planner):
     assert high > low + 0.03, (high, low)
 
 
-def _closed_loop(planner, executor, scenario: str, episodes: int, max_steps: int) -> dict:
-    sc = HOPPER_SCENARIOS[scenario]
-    settings = SamplerSettings(samples=4, method="ddim", steps=10, scale=sc.scale)
+def _closed_loop(
+    planner, executor, scenario: str | HopperScenario, episodes: int, max_steps: int, samples: int = 4
+) -> dict:
+    sc = HOPPER_SCENARIOS[scenario] if isinstance(scenario, str) else scenario
+    settings = SamplerSettings(samples=samples, method="ddim", steps=10, scale=sc.scale)
     cfg = AgentConfig(
         replan_every=4, max_steps=max_steps, warm_start=False, path_velocity=0.0, lookahead=SCENE.waypoint_lookahead
     )
@@ -142,6 +147,20 @@ def test_closed_loop_keeps_the_hopper_up(planner, executor):
 def test_faster_runs_faster_than_slower_in_closed_loop(planner, executor):
     fast, slow = _closed_loop(planner, executor, "faster", 2, 300), _closed_loop(planner, executor, "slower", 2, 300)
     assert fast["speed_mean"] > slow["speed_mean"] + 0.3, (fast["speed_mean"], slow["speed_mean"])
+
+
+def test_reward_goal_stands_longer_than_speed_alone_on_medium_replay():
+    # Measured (rewards, 20 episodes x 1000 steps, 8 plans): asked for speed alone the
+    # medium-replay model runs a crouch (z ~1.1 m) that collapses after ~138 steps; with the
+    # stay-tall guard it falls after ~436 (BC: ~216). Here (4 x 300 steps): alone 129-138 steps,
+    # mean z 1.06 m; guarded 300, 300, 300 and one early fall at 69, z 1.20.
+    directory = ASSETS / "checkpoints" / LEVEL_CHECKPOINTS["medium-replay"]
+    planner, executor = DiffusionPlanner.load(directory), load_executor(directory)
+    alone = _closed_loop(planner, executor, replace(REWARD_GOAL, goal="maximize:vx"), 4, 300, samples=8)
+    tall = _closed_loop(planner, executor, REWARD_GOAL, 4, 300, samples=8)
+    steps_tall, steps_alone = tall["per_episode"]["steps"], alone["per_episode"]["steps"]
+    assert np.median(steps_tall) > np.max(steps_alone) + 80, (steps_tall, steps_alone)
+    assert tall["height_mean"] > alone["height_mean"] + 0.05, (tall["height_mean"], alone["height_mean"])
 
 
 def test_bc_baseline_stays_up_for_a_while():

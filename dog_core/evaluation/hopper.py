@@ -189,8 +189,18 @@ LEVEL_CHECKPOINTS = {level: f"hopper-{level}" for level in LEVELS}
 (the scenarios' and the playground's) is trained on `speeds`, whose behaviour stands and varies."""
 PAPER_SCORES = {"medium": (52.9, 83.8), "medium-replay": (18.1, 94.2), "medium-expert": (52.5, 111.2)}
 """The paper's (BC, DOG) normalised returns on D4RL's Hopper datasets, for the README's table."""
-REWARD_GOAL = HopperScenario("rewards", "maximize:vx", 0.04, "towards speed, as the paper's reward rows")
-"""The reward table's goal: speed alone (the guard helps little on those models, README)."""
+TALL_Z = 1.5
+"""The torso height (m) the reward table's guard asks plans to stay above: higher than the level
+models' own gait (~1.2 m), so it is a steady pull up, not only a floor."""
+REWARD_GOAL = HopperScenario(
+    "rewards",
+    f"maximize:vx ; above:z={TALL_Z:g},w=1000",
+    0.1,
+    "towards speed, standing tall, as the paper's reward rows",
+)
+"""The reward table's goal. Speed alone (`maximize:vx`) ran the level models' plans into a crouch
+(mean z ~1.1 m) that collapsed sooner than BC (medium-replay: after ~138 steps against BC's ~216);
+the guard keeps the plans' torso up and DOG stands longer than BC on every level (README)."""
 
 
 def run_policy(policy, env, episodes: int, seed: int = 0, max_steps: int = 1000) -> dict[str, np.ndarray]:
