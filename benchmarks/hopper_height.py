@@ -31,7 +31,7 @@ from dog_core.scenes import get_scene
 VARIANTS: list[tuple[str, str, float, int]] = [
     # (label, goal, scale, replan every)
     ("unguided", "", 0.0, 4),
-    ("maximize:z, the scenario", "maximize:z", 0.1, 4),
+    ("maximize:z alone (the scenario until it asked for speed too)", "maximize:z", 0.1, 4),
     ("only the first 8 plan steps", "expr:-mean(z[:8])", 0.1, 4),
     ("only the first 16 plan steps", "expr:-mean(z[:16])", 0.1, 4),
     ("scale 0.02", "maximize:z", 0.02, 4),
@@ -41,6 +41,8 @@ VARIANTS: list[tuple[str, str, float, int]] = [
     ("replan every 16", "maximize:z", 0.1, 16),
     ("unguided, replan every 16", "", 0.0, 16),
     ("minimize:z, the scenario", "minimize:z", 0.1, 4),
+    ("higher with speed, the scenario", "maximize:z ; maximize:vx", 0.1, 4),
+    ("faster, for its height", "maximize:vx ; above:z=1.225,w=100", 0.1, 4),
 ]
 
 
@@ -130,7 +132,7 @@ def main() -> None:
     variants = VARIANTS
     if args.tiny:
         args.episodes, args.max_steps, args.no_data = 1, 40, True
-        variants = [v for v in VARIANTS if v[0] in ("unguided", "maximize:z, the scenario", "minimize:z, the scenario")]
+        variants = [VARIANTS[0], VARIANTS[1], VARIANTS[10]]  # unguided, maximize:z alone, minimize:z
 
     scene = get_scene("hopper")
     directory = args.checkpoint or scene.checkpoint_dir

@@ -36,7 +36,7 @@ def test_presets_are_the_evaluated_scenarios():
         "unguided": (0.0, 0.0, 0.0),
         "faster": (1.0, 0.0, 100.0),  # with the stay-up guard: asked for speed alone, 8 of 10 fell
         "slower": (-1.0, 0.0, 0.0),
-        "higher": (0.0, 1.0, 0.0),
+        "higher": (1.0, 1.0, 0.0),  # with speed: asked for height alone, it braked and ended lower
         "lower": (0.0, -1.0, 0.0),
     }
     for spec in ("reach:z=1", "above:z=1.4", "below:z=1.225", "above:vx=1.225"):

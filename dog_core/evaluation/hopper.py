@@ -6,6 +6,8 @@ faster / slower (maximize / minimize vx), higher / lower (maximize / minimize th
 Faster also carries a stay-up guard (`above:z=1.225`): asked only for speed, the 8,000-step planner
 traded its torso height for it until the torso collapsed (8 of 10 episodes fell; with the guard 3
 of 20). The 16,000-step planner shipped now keeps its torso far above the guard at faster's scale.
+Higher also asks for speed: asked only for height, the planner braked (the data's high windows
+are braking moments) and its torso ended lower; in this data the taller gaits are the faster ones.
 An episode ends when the hopper falls (the env's own health test) or after `max_steps`.
 Returns are D4RL-normalised with D4RL's Hopper references.
 """
@@ -53,7 +55,7 @@ HOPPER_SCENARIOS: dict[str, HopperScenario] = {
         HopperScenario("unguided", "", 0.0, "the planner's own distribution"),
         HopperScenario("faster", f"maximize:vx ; {STAY_UP}", 0.1, "raise the forward speed, torso kept up"),
         HopperScenario("slower", "minimize:vx", 0.4, "lower the forward speed"),
-        HopperScenario("higher", "maximize:z", 0.1, "raise the torso"),
+        HopperScenario("higher", "maximize:z ; maximize:vx", 0.1, "raise the torso, without braking"),
         HopperScenario("lower", "minimize:z", 0.1, "lower the torso"),
     )
 }
