@@ -132,7 +132,8 @@ def main() -> None:
     variants = VARIANTS
     if args.tiny:
         args.episodes, args.max_steps, args.no_data = 1, 40, True
-        variants = [VARIANTS[0], VARIANTS[1], VARIANTS[10]]  # unguided, maximize:z alone, minimize:z
+        tiny = ("unguided", "maximize:z alone (the scenario until it asked for speed too)", "minimize:z, the scenario")
+        variants = [v for v in VARIANTS if v[0] in tiny]
 
     scene = get_scene("hopper")
     directory = args.checkpoint or scene.checkpoint_dir
