@@ -24,6 +24,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         summarize,
         write_minari_dataset,
     )
+    from dog_core.data.hopper import LEVELS as HOPPER_LEVELS
+    from dog_core.data.hopper import dataset_id_for
     from dog_core.envs import get_layout
     from dog_core.scenes import get_scene
 
@@ -42,6 +44,12 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         episode_steps=1000 if args.episode_steps is None else args.episode_steps,
     )
     dataset_id = args.dataset_id or scene.default_dataset_id
+    hopper_ids = {dataset_id_for(level): level for level in HOPPER_LEVELS}
+    if dataset_id in hopper_ids:
+        raise DogError(
+            f"{dataset_id!r} is the hopper's {hopper_ids[dataset_id]} data, not a maze's: "
+            f"python -m dog_core generate --scene hopper --level {hopper_ids[dataset_id]}"
+        )
     check_dataset_id_free(dataset_id)
     layout = get_layout(scene.layout)
     t0 = time.perf_counter()

@@ -72,6 +72,7 @@ def test_generate_writes_a_dataset_that_loads_back(minari_root):
         (["--steps", "0"], "--steps must be a positive"),
         (["--dataset-id", "not an id!"], "malformed dataset id"),
         (["--action-noise", "nan"], "--action-noise"),
+        (["--dataset-id", "dog/hopper-medium-v0"], "generate --scene hopper --level medium"),
     ],
 )
 def test_generate_refuses_bad_input_in_one_line(minari_root, args, message):
@@ -81,6 +82,20 @@ def test_generate_refuses_bad_input_in_one_line(minari_root, args, message):
     assert out.returncode == 2
     assert message in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "dataset_id, command",
+    [
+        ("dog/hopper-medium-replay-v0", "generate --scene hopper --level medium-replay"),
+        ("dog/maze2d-umaze-v0", "generate --scene maze2d-umaze`"),
+        ("someone/else-v0", "generate --scene SCENE --dataset-id someone/else-v0"),
+    ],
+)
+def test_a_missing_dataset_names_the_command_that_makes_it(minari_root, dataset_id, command):
+    with pytest.raises(DogError, match="not found") as err:
+        load_offline_dataset(dataset_id)
+    assert command in str(err.value)
 
 
 def test_generate_refuses_existing_and_unwritable_ids(minari_root, tmp_path):

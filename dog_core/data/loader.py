@@ -57,6 +57,21 @@ def pointmaze_to_dog_frame(states: np.ndarray, maze_map: list[list]) -> np.ndarr
     return out
 
 
+def generate_command(dataset_id: str) -> str:
+    """The `generate` command that makes `dataset_id`, for "not found" errors: a hopper level's id
+    needs `--scene hopper --level L` (with only `--dataset-id` the maze generator would take it)."""
+    from dog_core.data.hopper import LEVELS, dataset_id_for
+    from dog_core.scenes import SCENES
+
+    for level in LEVELS:
+        if dataset_id == dataset_id_for(level):
+            return f"python -m dog_core generate --scene hopper --level {level}"
+    for scene in SCENES.values():
+        if scene.layout is not None and dataset_id == scene.default_dataset_id:
+            return f"python -m dog_core generate --scene {scene.name}"
+    return f"python -m dog_core generate --scene SCENE --dataset-id {dataset_id}"
+
+
 def load_offline_dataset(dataset_id: str) -> OfflineDataset:
     """Read a local Minari dataset into flat episodes; dict observations are converted."""
     import minari
@@ -68,7 +83,7 @@ def load_offline_dataset(dataset_id: str) -> OfflineDataset:
 
         raise DogError(
             f"dataset {dataset_id!r} not found in the Minari root ({get_dataset_path()}); make it with "
-            f"`python -m dog_core generate --dataset-id {dataset_id}` or set MINARI_DATASETS_PATH"
+            f"`{generate_command(dataset_id)}` or set MINARI_DATASETS_PATH"
         ) from None
     except Exception as e:  # corrupt metadata or hdf5
         raise DogError(f"dataset {dataset_id!r} could not be read: {e}") from None
