@@ -26,6 +26,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     )
     from dog_core.data.hopper import LEVELS as HOPPER_LEVELS
     from dog_core.data.hopper import dataset_id_for
+    from dog_core.data.loader import generate_command
     from dog_core.envs import get_layout
     from dog_core.scenes import get_scene
 
@@ -44,12 +45,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         episode_steps=1000 if args.episode_steps is None else args.episode_steps,
     )
     dataset_id = args.dataset_id or scene.default_dataset_id
-    hopper_ids = {dataset_id_for(level): level for level in HOPPER_LEVELS}
-    if dataset_id in hopper_ids:
-        raise DogError(
-            f"{dataset_id!r} is the hopper's {hopper_ids[dataset_id]} data, not a maze's: "
-            f"python -m dog_core generate --scene hopper --level {hopper_ids[dataset_id]}"
-        )
+    if dataset_id in {dataset_id_for(level) for level in HOPPER_LEVELS}:
+        raise DogError(f"{dataset_id!r} is the hopper's data, not a maze's: `{generate_command(dataset_id)}`")
     check_dataset_id_free(dataset_id)
     layout = get_layout(scene.layout)
     t0 = time.perf_counter()
@@ -734,7 +731,7 @@ def build_parser() -> argparse.ArgumentParser:
     rw.add_argument("--sample-method", choices=("ddpm", "ddim"), default="ddim")
     rw.add_argument("--steps", type=int, default=10)
     rw.add_argument("--goal", default=None, help="DOG's goal (default: speed with a stay-tall guard, REWARD_GOAL)")
-    rw.add_argument("--scale", type=float, default=None, help="guidance scale (default: REWARD_GOAL's, 0.1)")
+    rw.add_argument("--scale", type=float, default=None, help="guidance scale (default: REWARD_GOAL's scale)")
     rw.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
     rw.add_argument("--replan-every", type=int, default=None)
     rw.add_argument("--path-velocity", type=float, default=None)

@@ -150,16 +150,16 @@ def test_faster_runs_faster_than_slower_in_closed_loop(planner, executor):
 
 
 def test_reward_goal_stands_longer_than_speed_alone_on_medium_replay():
-    # Measured (rewards, 20 episodes x 1000 steps, 8 plans): asked for speed alone the
+    # Measured with `rewards` (8 plans): asked for speed alone (10 episodes, scale 0.04) the
     # medium-replay model runs a crouch (z ~1.1 m) that collapses after ~138 steps; with the
-    # stay-tall guard it falls after ~436 (BC: ~216). Here (4 x 300 steps): alone 129-138 steps,
-    # mean z 1.06 m; guarded 300, 300, 300 and one early fall at 69, z 1.20.
+    # stay-tall guard (20 episodes, scale 0.1) it falls after ~436 (BC: ~216). Here both at scale
+    # 0.1, 6 x 300 steps: alone 129-139 steps, mean z 1.06 m; guarded 300 in 5 of 6 (one fell at 69).
     directory = ASSETS / "checkpoints" / LEVEL_CHECKPOINTS["medium-replay"]
     planner, executor = DiffusionPlanner.load(directory), load_executor(directory)
-    alone = _closed_loop(planner, executor, replace(REWARD_GOAL, goal="maximize:vx"), 4, 300, samples=8)
-    tall = _closed_loop(planner, executor, REWARD_GOAL, 4, 300, samples=8)
-    steps_tall, steps_alone = tall["per_episode"]["steps"], alone["per_episode"]["steps"]
-    assert np.median(steps_tall) > np.max(steps_alone) + 80, (steps_tall, steps_alone)
+    alone = _closed_loop(planner, executor, replace(REWARD_GOAL, goal="maximize:vx"), 6, 300, samples=8)
+    tall = _closed_loop(planner, executor, REWARD_GOAL, 6, 300, samples=8)
+    steps_tall, steps_alone = np.asarray(tall["per_episode"]["steps"]), alone["per_episode"]["steps"]
+    assert np.sum(steps_tall >= np.max(steps_alone) + 80) >= 4, (steps_tall, steps_alone)
     assert tall["height_mean"] > alone["height_mean"] + 0.05, (tall["height_mean"], alone["height_mean"])
 
 

@@ -1,7 +1,7 @@
 """The hopper's scenarios and reward metrics (the paper's "Robotic movement control" panels).
 
 Every scenario starts from the same standing pose (gymnasium's Hopper-v5 reset, episode e with
-reset seed `seed * 1000 + e`) and steers the same unconditional planner with one goal term:
+reset seed `seed * 1000 + e`) and steers the same unconditional planner with one goal:
 faster / slower (maximize / minimize vx), higher / lower (maximize / minimize the torso height z).
 Faster also carries a stay-up guard (`above:z=1.225`): asked only for speed, the 8,000-step planner
 traded its torso height for it until the torso collapsed (8 of 10 episodes fell; with the guard 3
