@@ -24,8 +24,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         summarize,
         write_minari_dataset,
     )
-    from dog_core.data.hopper import LEVELS as HOPPER_LEVELS
-    from dog_core.data.hopper import dataset_id_for
+    from dog_core.data.hopper import level_of
     from dog_core.data.loader import generate_command
     from dog_core.envs import get_layout
     from dog_core.scenes import get_scene
@@ -45,7 +44,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         episode_steps=1000 if args.episode_steps is None else args.episode_steps,
     )
     dataset_id = args.dataset_id or scene.default_dataset_id
-    if dataset_id in {dataset_id_for(level) for level in HOPPER_LEVELS}:
+    if level_of(dataset_id) is not None:
         raise DogError(f"{dataset_id!r} is the hopper's data, not a maze's: `{generate_command(dataset_id)}`")
     check_dataset_id_free(dataset_id)
     layout = get_layout(scene.layout)

@@ -83,6 +83,11 @@ def dataset_id_for(level: str, namespace: str = "dog") -> str:
     return f"{namespace}/hopper-{level}-v0"
 
 
+def level_of(dataset_id: str) -> str | None:
+    """The level whose data `dataset_id` names (`dataset_id_for`'s inverse), or None."""
+    return next((lv for lv in LEVELS if dataset_id == dataset_id_for(lv)), None)
+
+
 # --------------------------------------------------------------------------------------------------
 # The behaviour policies
 

@@ -60,12 +60,11 @@ def pointmaze_to_dog_frame(states: np.ndarray, maze_map: list[list]) -> np.ndarr
 def generate_command(dataset_id: str) -> str:
     """The `generate` command that makes `dataset_id`, for "not found" errors: a hopper level's id
     needs `--scene hopper --level L` (with only `--dataset-id` the maze generator would take it)."""
-    from dog_core.data.hopper import LEVELS, dataset_id_for
+    from dog_core.data.hopper import level_of
     from dog_core.scenes import SCENES
 
-    for level in LEVELS:
-        if dataset_id == dataset_id_for(level):
-            return f"python -m dog_core generate --scene hopper --level {level}"
+    if (level := level_of(dataset_id)) is not None:
+        return f"python -m dog_core generate --scene hopper --level {level}"
     for scene in SCENES.values():
         if scene.layout is not None and dataset_id == scene.default_dataset_id:
             return f"python -m dog_core generate --scene {scene.name}"
