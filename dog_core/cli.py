@@ -246,6 +246,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         return _cmd_evaluate_hopper(args, scene)
     if scene.layout is None:
         raise DogError(f"scene {scene.name!r} has no scenarios")
+    if args.held_dims is not None:
+        raise DogError("--held-dims is for the hopper scene")
     layout = get_layout(scene.layout)
     args.max_steps = 400 if args.max_steps is None else args.max_steps
     args.replan_every = 12 if args.replan_every is None else args.replan_every
@@ -345,6 +347,19 @@ def _with_warm_fraction(settings, args: argparse.Namespace):
     return replace(settings, warm_fraction=fraction)
 
 
+def _held_dims(text: str, scene) -> tuple[int, ...]:
+    """`--held-dims`: a comma list of the scene's state dim names, or `none`."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if names == ["none"]:
+        return ()
+    bad = [n for n in names if n not in scene.state_dims]
+    if bad or not names:
+        raise DogError(
+            f"--held-dims: unknown dim {', '.join(bad) or text!r}; dims: {', '.join(scene.state_dims)} or none"
+        )
+    return tuple(scene.state_dims.index(n) for n in names)
+
+
 def _hopper_settings(args: argparse.Namespace):
     from dog_core.planning.agent import AgentConfig
     from dog_core.planning.guided import SamplerSettings
@@ -354,16 +369,29 @@ def _hopper_settings(args: argparse.Namespace):
         samples=args.samples, method=args.sample_method, steps=args.steps, grad_norm=args.grad_norm
     )
     settings = _with_warm_fraction(settings, args)
+    scene = get_scene("hopper")
+    held = getattr(args, "held_dims", None)
     agent_cfg = AgentConfig(
         warm_start=bool(getattr(args, "warm_start", None)),  # the hopper replans cold unless asked
         replan_every=4 if args.replan_every is None else args.replan_every,
+        held_dims=() if held is None else _held_dims(held, scene),
         max_steps=1000 if args.max_steps is None else args.max_steps,
         path_velocity=0.0 if args.path_velocity is None else args.path_velocity,
-        lookahead=get_scene("hopper").waypoint_lookahead
-        if getattr(args, "lookahead", None) is None
-        else args.lookahead,
+        lookahead=scene.waypoint_lookahead if getattr(args, "lookahead", None) is None else args.lookahead,
     )
     return settings, agent_cfg
+
+
+def _scenario_agent(args: argparse.Namespace, scenario, base, scene):
+    """`base` with the hopper scenario's own replan interval and held dims, unless the CLI gave them for all."""
+    from dataclasses import replace
+
+    cfg = scenario.agent_config(base, scene.state_dims)
+    if args.replan_every is not None:
+        cfg = replace(cfg, replan_every=base.replan_every)
+    if getattr(args, "held_dims", None) is not None:
+        cfg = replace(cfg, held_dims=base.held_dims)
+    return cfg
 
 
 def _cmd_evaluate_hopper(args: argparse.Namespace, scene) -> int:
@@ -385,14 +413,15 @@ def _cmd_evaluate_hopper(args: argparse.Namespace, scene) -> int:
         scenarios = get_hopper_scenarios("all" if args.scenario == "all" else args.scenario)
     for sc in scenarios:
         parse_goal(sc.goal, scene.state_dims)
-    directory, planner, executor = _load_models(args, scene)
     settings, agent_cfg = _hopper_settings(args)
+    directory, planner, executor = _load_models(args, scene)
     env = scene.make_env()
     results, report = [], {}
     for sc in scenarios:
         scaled = replace(settings, scale=sc.scale if args.scale is None else args.scale)
         t0 = time.perf_counter()
-        res = evaluate_hopper_scenario(planner, executor, env, sc, args.episodes, scaled, agent_cfg, seed=args.seed)
+        cfg = _scenario_agent(args, sc, agent_cfg, scene)
+        res = evaluate_hopper_scenario(planner, executor, env, sc, args.episodes, scaled, cfg, seed=args.seed)
         m = res.metrics
         m["seconds"] = time.perf_counter() - t0
         results.append(res)
@@ -466,7 +495,8 @@ def _cmd_rewards(args: argparse.Namespace) -> int:
         data_score = float(normalized_return(dataset.returns).mean())
         t0 = time.perf_counter()
         planner, executor = DiffusionPlanner.load(directory, hint=hint), load_executor(directory, hint=hint)
-        dog = evaluate_hopper_scenario(planner, executor, env, goal, args.episodes, settings, agent_cfg, args.seed)
+        cfg = _scenario_agent(args, goal, agent_cfg, scene)
+        dog = evaluate_hopper_scenario(planner, executor, env, goal, args.episodes, settings, cfg, args.seed)
         bc = summarize(run_policy(load_bc(directory, hint=hint), env, args.episodes, args.seed, agent_cfg.max_steps))
         row = {
             "dataset_id": dataset.dataset_id,
@@ -688,7 +718,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
     ev.add_argument(
-        "--replan-every", type=int, default=None, help="env steps between replans (default: maze 12, hopper 4)"
+        "--replan-every",
+        type=int,
+        default=None,
+        help="env steps between replans (default: maze 12; hopper: each scenario's own, 4 but for faster's 2)",
+    )
+    ev.add_argument(
+        "--held-dims",
+        default=None,
+        help="hopper: state dims handed to the executor at the state's own value, a comma list or none "
+        "(default: each scenario's own, none but for faster's vx)",
     )
     ev.add_argument(
         "--path-velocity",
@@ -732,7 +771,8 @@ def build_parser() -> argparse.ArgumentParser:
     rw.add_argument("--goal", default=None, help="DOG's goal (default: speed with a stay-tall guard, REWARD_GOAL)")
     rw.add_argument("--scale", type=float, default=None, help="guidance scale (default: REWARD_GOAL's scale)")
     rw.add_argument("--grad-norm", choices=("raw", "unit", "clip"), default="unit")
-    rw.add_argument("--replan-every", type=int, default=None)
+    rw.add_argument("--replan-every", type=int, default=None, help="env steps between replans (default 4)")
+    rw.add_argument("--held-dims", default=None, help="as evaluate's (default none)")
     rw.add_argument("--path-velocity", type=float, default=None)
     rw.add_argument("--json", default=None)
     rw.set_defaults(func=_cmd_rewards)

@@ -31,6 +31,7 @@ from dog_core.goals import parse_goal
 from dog_core.goals.terms import Bound, Extremize
 from dog_core.planning.agent import due_plan_step
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
+from dog_core.planning.waypoints import held_waypoints
 from dog_core.recording import RerunRecorder, energy_colors
 from dog_core.scenes import HOPPER
 from playground.latest_wins import LatestWins
@@ -151,7 +152,13 @@ class HopperSession(RolloutControls):
             self.samples = gui.add_slider("Samples", 2, 64, 2, 16)
             self.steps = gui.add_slider("Diffusion steps", 1, 50, 1, 10)
             self.scale = gui.add_slider("Guidance scale", 0.0, 0.5, 0.01, HOPPER_SCENARIOS["faster"].scale)
-            self.replan = gui.add_slider("Replan every (steps)", 1, 32, 1, 4)
+            faster = HOPPER_SCENARIOS["faster"]
+            self.replan = gui.add_slider("Replan every (steps)", 1, 32, 1, faster.replan_every)
+            self.hold_vx = gui.add_checkbox(
+                "Executor holds vx",
+                "vx" in faster.held_dims,
+                hint="hand the executor the hopper's own forward speed, not the plan's (faster's preset)",
+            )
         with gui.add_folder("Run") as self.run_folder:
             run, pause, reset = (gui.add_button(n) for n in ("Run", "Pause", "Reset"))
             self.record = gui.add_checkbox("Record session", False, hint="record to a new .rrd; download it on stop")
@@ -183,8 +190,10 @@ class HopperSession(RolloutControls):
             self._syncing = True
             try:
                 self.speed_w.value, self.height_w.value, self.stay_up_w.value = HOPPER_PRESETS[name]
-                if HOPPER_SCENARIOS[name].scale > 0:  # the scale its scenario is measured with
-                    self.scale.value = HOPPER_SCENARIOS[name].scale
+                sc = HOPPER_SCENARIOS[name]
+                if sc.scale > 0:  # the scale, replan interval and held dims its scenario is measured with
+                    self.scale.value = sc.scale
+                self.replan.value, self.hold_vx.value = sc.replan_every, "vx" in sc.held_dims
             finally:
                 self._syncing = False
             self.refresh()
@@ -336,7 +345,9 @@ class HopperSession(RolloutControls):
             state = self.state.copy()
         planner = self.shared.planner
         due = due_plan_step(self.env_step - planned_at, planner.stride, planner.horizon, HOPPER.waypoint_lookahead)
-        act = self.shared.executor.act(torch.from_numpy(state[None]), torch.from_numpy(plan[due][None])).numpy()[0]
+        held = (HOPPER.dim_index("vx"),) if self.hold_vx.value else ()
+        waypoint = held_waypoints(plan[due], state, held)  # as the headless agent
+        act = self.shared.executor.act(torch.from_numpy(state[None]), torch.from_numpy(waypoint[None])).numpy()[0]
         _, fell = self.world.step(0, act.astype(np.float64))
         with self.lock:
             self.env_step += 1

@@ -100,6 +100,36 @@ def test_agent_ends_an_episode_when_the_hopper_falls(planner):
         assert out.rewards[e, n:].sum() == 0.0
 
 
+def test_the_executor_is_handed_held_dims_at_the_states_value(planner):
+    seen = []
+
+    class Spy:  # records what the agent hands the executor; stands still
+        def act(self, state, waypoint):
+            seen.append((state.numpy().copy(), waypoint.numpy().copy()))
+            return torch.zeros(len(state), 3)
+
+    vx = SCENE.dim_index("vx")
+    base = AgentConfig(max_steps=6, warm_start=False)
+    faster = HOPPER_SCENARIOS["faster"].agent_config(base, SCENE.state_dims)
+    assert (faster.held_dims, faster.replan_every) == ((vx,), 2)
+    assert HOPPER_SCENARIOS["slower"].agent_config(base, SCENE.state_dims).held_dims == ()
+    settings = SamplerSettings(samples=2, method="ddim", steps=2, scale=0.1)
+    goal = parse_goal("maximize:vx", SCENE.state_dims)
+    for held in ((), (vx,)):
+        seen.clear()
+        cfg = AgentConfig(max_steps=6, replan_every=2, warm_start=False, held_dims=held)
+        Agent(planner, Spy(), None, goal, settings, cfg).run(HopperEpisodes(gym.make("Hopper-v5"), [0, 1]))
+        states = np.stack([s for s, _ in seen])
+        waypoints = np.stack([w for _, w in seen])
+        assert len(seen) == 6
+        others = [d for d in range(SCENE.state_dim) if d != vx]
+        assert np.abs(waypoints[..., others] - states[..., others]).max() > 1e-3  # the plan's, not the state
+        if held:
+            assert np.array_equal(waypoints[..., vx], states[..., vx])
+        else:  # guided towards speed, the plan's vx 4 steps ahead is not the standing start's
+            assert np.abs(waypoints[..., vx] - states[..., vx]).min() > 1e-3
+
+
 def _mid_gait_state() -> np.ndarray:
     """Where the shipped expert policy is after 150 steps, hopping at full speed."""
     policy, _ = LinearPolicy.load(DEFAULT_POLICY_DIR / "expert")
@@ -130,23 +160,39 @@ def _closed_loop(
 ) -> dict:
     sc = HOPPER_SCENARIOS[scenario] if isinstance(scenario, str) else scenario
     settings = SamplerSettings(samples=samples, method="ddim", steps=10, scale=sc.scale)
-    cfg = AgentConfig(
-        replan_every=4, max_steps=max_steps, warm_start=False, path_velocity=0.0, lookahead=SCENE.waypoint_lookahead
-    )
+    base = AgentConfig(max_steps=max_steps, warm_start=False, path_velocity=0.0, lookahead=SCENE.waypoint_lookahead)
+    cfg = sc.agent_config(base, SCENE.state_dims)  # the scenario's replan interval and held dims
     return evaluate_hopper_scenario(planner, executor, gym.make("Hopper-v5"), sc, episodes, settings, cfg).metrics
 
 
-def test_closed_loop_keeps_the_hopper_up(planner, executor):
+@pytest.fixture(scope="module")
+def unguided(planner, executor) -> dict:
+    return _closed_loop(planner, executor, "unguided", 3, 450)
+
+
+@pytest.fixture(scope="module")
+def faster(planner, executor) -> dict:
+    return _closed_loop(planner, executor, "faster", 3, 450)
+
+
+def test_closed_loop_keeps_the_hopper_up(unguided):
     # The shipped planner + T_a = 4 executor, handed the plan state 4 steps ahead (the scene's
     # lookahead): with the T_a = 1 executor and the next plan state, every episode fell by ~200
     # steps; the medium-expert model, like its medium half, fell in every episode after ~300-440.
-    m = _closed_loop(planner, executor, "unguided", 3, 450)
-    assert m["fall_rate"] == 0.0 and m["speed_mean"] > 0.5, m
+    assert unguided["fall_rate"] == 0.0 and unguided["speed_mean"] > 0.5, unguided
 
 
-def test_faster_runs_faster_than_slower_in_closed_loop(planner, executor):
-    fast, slow = _closed_loop(planner, executor, "faster", 2, 300), _closed_loop(planner, executor, "slower", 2, 300)
-    assert fast["speed_mean"] > slow["speed_mean"] + 0.3, (fast["speed_mean"], slow["speed_mean"])
+def test_faster_runs_faster_than_unguided_and_stands(unguided, faster):
+    # Faster replans every 2 steps with vx held (its scenario's settings). Measured here (3 x 450
+    # steps, 4 plans, the standing start's ramp included): 1.75 m/s against 1.50, none falling.
+    # Over 20 x 1000 steps (README): 1.97 m/s against 1.58, none falling.
+    assert faster["fall_rate"] == 0.0, faster["per_episode"]["steps"]
+    assert faster["speed_mean"] > 1.12 * unguided["speed_mean"], (faster["speed_mean"], unguided["speed_mean"])
+
+
+def test_faster_runs_faster_than_slower_in_closed_loop(planner, executor, faster):
+    slow = _closed_loop(planner, executor, "slower", 2, 300)
+    assert faster["speed_mean"] > slow["speed_mean"] + 0.3, (faster["speed_mean"], slow["speed_mean"])
 
 
 def test_reward_goal_stands_longer_than_speed_alone_on_medium_replay():
@@ -181,6 +227,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
         (("evaluate", "--scene", "hopper", "--obstacle", "circle,cx=1,cy=1,r=1"), "--obstacle"),
         (("rewards", "--levels", "expert-ish"), "expert-ish"),
         (("rewards", "--levels", "medium-expert", "--goal", "maximize:height"), "height"),
+        (("evaluate", "--scene", "hopper", "--held-dims", "vx,speed"), "speed"),
     ],
 )
 def test_cli_refuses_bad_hopper_input_in_one_line(args, needle):

@@ -62,6 +62,11 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
             assert client.wait(lambda s=spec: session.goal_spec() == s, 20)
             scale = HOPPER_SCENARIOS[preset].scale  # a preset sets the scale its scenario is measured with
             assert client.wait(lambda s=scale: session.scale.value == s, 20)
+            sc = HOPPER_SCENARIOS[preset]  # and its replan interval and held dims (faster: 2, vx; slower: 4, none)
+            assert client.wait(
+                lambda sc=sc: (session.replan.value, session.hold_vx.value) == (sc.replan_every, "vx" in sc.held_dims),
+                20,
+            )
             if preset == "slower":  # (the page shows a change; faster's 0.1 is what the page last sent)
                 assert client.wait(lambda s=scale: client.gui_value("Guidance scale") == s, 20)
             # Compared at one scale: from the standing start a scale as strong as slower's (0.4)

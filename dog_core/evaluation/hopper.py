@@ -6,6 +6,9 @@ faster / slower (maximize / minimize vx), higher / lower (maximize / minimize th
 Faster also carries a stay-up guard (`above:z=1.225`): asked only for speed, the 8,000-step planner
 traded its torso height for it until the torso collapsed (8 of 10 episodes fell; with the guard 3
 of 20). The 16,000-step planner shipped now keeps its torso far above the guard at faster's scale.
+Faster replans every 2 steps and hands the executor the hopper's own vx, not the plan's (its
+`held_dims`): asked mid-flight for a speed-up no action can give, the executor folded the leg
+and the hopper collapsed on landing (5 of 20 episodes at replan 2); held, none of 20 fell, at 1.24x unguided.
 Higher also asks for speed: asked only for height, the planner braked (the data's high windows
 are braking moments) and its torso ended lower; in this data the taller gaits are the faster ones.
 An episode ends when the hopper falls (the env's own health test) or after `max_steps`.
@@ -14,7 +17,7 @@ Returns are D4RL-normalised with D4RL's Hopper references.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -37,12 +40,26 @@ def normalized_return(ret: np.ndarray | float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class HopperScenario:
-    """A named goal for the hopper and the guidance scale it is measured with."""
+    """A named goal for the hopper and how it is measured: the guidance scale, the replan interval
+    and the dims the executor holds (each unless the CLI's `--scale`, `--replan-every` or
+    `--held-dims` says otherwise for all)."""
 
     name: str
     goal: str
     scale: float
     description: str
+    replan_every: int = 4
+    """Env steps between replans."""
+    held_dims: tuple[str, ...] = ()
+    """State dims the executor is handed at the state's own value (`AgentConfig.held_dims`). Faster
+    holds vx and replans every 2 steps: it then runs 1.97 m/s with no falls, where the plan's vx
+    felled 5 of 20 episodes (`dog_core.planning.waypoints`). Held for slower or higher it hurt
+    (replanning every 2 steps: slower fell in 15%, higher's torso ran lower than unguided)."""
+
+    def agent_config(self, base: AgentConfig, dims: tuple[str, ...]) -> AgentConfig:
+        """`base` with this scenario's replan interval and held dims (named in `dims`)."""
+        held = tuple(dims.index(d) for d in self.held_dims)
+        return replace(base, replan_every=self.replan_every, held_dims=held)
 
 
 STAY_UP_Z = 1.225
@@ -53,7 +70,14 @@ HOPPER_SCENARIOS: dict[str, HopperScenario] = {
     s.name: s
     for s in (
         HopperScenario("unguided", "", 0.0, "the planner's own distribution"),
-        HopperScenario("faster", f"maximize:vx ; {STAY_UP}", 0.1, "raise the forward speed, torso kept up"),
+        HopperScenario(
+            "faster",
+            f"maximize:vx ; {STAY_UP}",
+            0.1,
+            "raise the forward speed, torso kept up",
+            replan_every=2,
+            held_dims=("vx",),
+        ),
         HopperScenario("slower", "minimize:vx", 0.4, "lower the forward speed"),
         HopperScenario("higher", "maximize:z ; maximize:vx", 0.1, "raise the torso, without braking"),
         HopperScenario("lower", "minimize:z", 0.1, "lower the torso"),
@@ -150,6 +174,8 @@ def evaluate_hopper_scenario(
         "episodes": episodes,
         "max_steps": agent_config.max_steps,
         "guidance_scale": settings.scale,
+        "replan_every": agent_config.replan_every,
+        "held_dims": [planner.state_dims[d] for d in agent_config.held_dims],
         "plan_latency_ms_p50": float(np.percentile(lat, 50)) if len(lat) else None,
         **summarize(episode_metrics(rollout, travel, dt, planner.state_dims.index("z"))),
     }

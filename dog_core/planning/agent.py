@@ -20,7 +20,7 @@ from dog_core.errors import DogError
 from dog_core.goals.goal import Goal
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
-from dog_core.planning.waypoints import position_velocity_pairs, with_path_velocities
+from dog_core.planning.waypoints import held_waypoints, position_velocity_pairs, with_path_velocities
 from dog_core.recording import RecordingError, RerunRecorder
 
 
@@ -42,12 +42,17 @@ class AgentConfig:
     path_velocity: float = 0.5
     """How much of each waypoint's velocity is the one the plan's positions imply rather than the
     plan's own velocity channels (0: the plan as sampled; see `dog_core.planning.waypoints`)."""
+    held_dims: tuple[int, ...] = ()
+    """State dims the executor is handed at the current state's value instead of the plan's (the
+    hopper's vx; see `dog_core.planning.waypoints.held_waypoints`)."""
 
     def __post_init__(self) -> None:
         if self.replan_every < 1 or self.lookahead < 0 or self.max_steps < 1:
             raise DogError(f"need replan_every >= 1, lookahead >= 0, max_steps >= 1: {self}")
         if not 0.0 <= self.path_velocity <= 1.0:
             raise DogError(f"path_velocity must be in [0, 1], got {self.path_velocity}")
+        if any(d < 0 for d in self.held_dims):
+            raise DogError(f"held_dims are state dim indices >= 0, got {self.held_dims}")
 
 
 @dataclass
@@ -212,7 +217,7 @@ class Agent:
                     chosen = with_path_velocities(plan.best(), *pairs, cfg.path_velocity)
                     plan_start, self._goal_changed = t, False
                 due = due_plan_step(t - plan_start, self.planner.stride, self.planner.horizon, cfg.lookahead)
-                waypoint = chosen[:, due]
+                waypoint = held_waypoints(chosen[:, due], now, cfg.held_dims)
                 act = self.executor.act(torch.from_numpy(now), torch.from_numpy(waypoint.astype(np.float32)))
                 act = act.numpy().astype(np.float64)
                 for e in np.nonzero(alive)[0]:

@@ -8,6 +8,13 @@ the velocity the plan's own positions imply (a central difference over the plan 
 waypoint say where the plan actually goes. Measured on zero-shot (40-60 closed-loop episodes,
 DDIM 10): obstacle contact 35% with the plan's velocities, 17% with the half blend, 3% with
 the positions' alone; hybrid contact 2% / 0% / 7%. `AgentConfig.path_velocity` sets the blend.
+
+Held dims (`AgentConfig.held_dims`; a hopper scenario's `held_dims`) are handed to the executor at
+the state's own value: dims the plan says but no action sets directly. The hopper's forward speed
+vx: a plan guided towards speed asks the torso to speed up in flight, which no action can do;
+asked anyway, the executor swung the thigh forward past anything in the data and the hopper landed
+on a bent knee (every fall of faster replanning every 2 steps: 5 of 20 episodes). Held, the plan's
+poses still carry its speed: 1.97 m/s, none of 20 falling (README, "The hopper model").
 """
 
 from __future__ import annotations
@@ -26,6 +33,15 @@ def position_velocity_pairs(planner: DiffusionPlanner) -> tuple[tuple[tuple[int,
     dims = planner.state_dims
     pairs = tuple((dims.index(d), dims.index(f"v{d}")) for d in dims if f"v{d}" in dims)
     return pairs, planner.stride * DT
+
+
+def held_waypoints(waypoints: np.ndarray, states: np.ndarray, dims: tuple[int, ...]) -> np.ndarray:
+    """Waypoints [..., D] with `dims` set to the states' [..., D] own values (no copy if none)."""
+    if not dims:
+        return waypoints
+    out = np.array(waypoints, copy=True)
+    out[..., list(dims)] = states[..., list(dims)]
+    return out
 
 
 def with_path_velocities(
