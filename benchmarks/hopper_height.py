@@ -42,7 +42,12 @@ VARIANTS: list[tuple[str, str, float, int]] = [
     ("unguided, replan every 16", "", 0.0, 16),
     ("minimize:z, the scenario", "minimize:z", 0.1, 4),
     ("higher with speed, the scenario", "maximize:z ; maximize:vx", 0.1, 4),
-    ("faster, for its height", "maximize:vx ; above:z=1.225,w=100", 0.1, 4),
+    (
+        "faster's goal, replanning every 4 steps with the plan's vx, for its height",
+        "maximize:vx ; above:z=1.225,w=100",
+        0.1,
+        4,
+    ),
 ]
 
 

@@ -438,7 +438,7 @@ def _cmd_evaluate_hopper(args: argparse.Namespace, scene) -> int:
             "scene": scene.name,
             "checkpoint": str(directory),
             "settings": settings.__dict__,
-            "agent": agent_cfg.__dict__,
+            "agent": agent_cfg.__dict__,  # each scenario's own replan_every and held_dims are in its metrics
             "seed": args.seed,
             "scenarios": report,
         },

@@ -16,6 +16,7 @@ import torch
 from dog_core.data.ars import EpisodeRunner, LinearPolicy
 from dog_core.data.hopper import DEFAULT_POLICY_DIR
 from dog_core.envs.episodes import HopperEpisodes
+from dog_core.errors import DogError
 from dog_core.evaluation.hopper import (
     D4RL_HOPPER_EXPERT,
     D4RL_HOPPER_RANDOM,
@@ -128,6 +129,8 @@ def test_the_executor_is_handed_held_dims_at_the_states_value(planner):
             assert np.array_equal(waypoints[..., vx], states[..., vx])
         else:  # guided towards speed, the plan's vx 4 steps ahead is not the standing start's
             assert np.abs(waypoints[..., vx] - states[..., vx]).min() > 1e-3
+    with pytest.raises(DogError, match="held_dims"):
+        Agent(planner, Spy(), None, goal, settings, AgentConfig(held_dims=(SCENE.state_dim,)))
 
 
 def _mid_gait_state() -> np.ndarray:
@@ -213,6 +216,29 @@ def test_bc_baseline_stays_up_for_a_while():
     policy = load_bc(ASSETS / "checkpoints" / LEVEL_CHECKPOINTS["medium-expert"])
     m = run_policy(policy, gym.make("Hopper-v5"), 2, max_steps=100)
     assert (m["steps"] == 100).all() and (m["speed"] > 0.3).all()
+
+
+@pytest.mark.parametrize(
+    "flags, expect",
+    [
+        ((), {"faster": (2, ("vx",)), "slower": (4, ()), "rewards": (4, ())}),  # each scenario's own
+        (
+            ("--replan-every", "3", "--held-dims", "vx,z"),
+            {n: (3, ("vx", "z")) for n in ("faster", "slower", "rewards")},
+        ),
+        (("--held-dims", "none"), {"faster": (2, ()), "slower": (4, ())}),
+    ],
+)
+def test_cli_replan_and_held_dims_are_each_scenarios_unless_given_for_all(flags, expect):
+    from dog_core.cli import _hopper_settings, _scenario_agent, build_parser
+
+    for name, (every, held) in expect.items():
+        command = "rewards" if name == "rewards" else "evaluate"
+        args = build_parser().parse_args([command, *(("--scene", "hopper") if command == "evaluate" else ()), *flags])
+        _, base = _hopper_settings(args)
+        sc = REWARD_GOAL if name == "rewards" else HOPPER_SCENARIOS[name]
+        cfg = _scenario_agent(args, sc, base, SCENE)
+        assert (cfg.replan_every, tuple(SCENE.state_dims[d] for d in cfg.held_dims)) == (every, held), name
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:

@@ -139,6 +139,8 @@ class Agent:
     ) -> None:
         self.planner, self.executor, self.env = planner, executor, env
         self.goal, self.settings, self.config = goal, settings, config
+        if any(d >= planner.state_dim for d in config.held_dims):
+            raise DogError(f"held_dims {config.held_dims} name dims past the planner's {planner.state_dim}")
         self._goal_changed = True
 
     def set_goal(self, goal: Goal) -> None:
