@@ -254,6 +254,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
         (("rewards", "--levels", "expert-ish"), "expert-ish"),
         (("rewards", "--levels", "medium-expert", "--goal", "maximize:height"), "height"),
         (("evaluate", "--scene", "hopper", "--held-dims", "vx,speed"), "speed"),
+        (("evaluate", "--scene", "maze2d-open", "--held-dims", "vx"), "--held-dims"),
     ],
 )
 def test_cli_refuses_bad_hopper_input_in_one_line(args, needle):
