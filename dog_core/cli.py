@@ -370,7 +370,7 @@ def _hopper_settings(args: argparse.Namespace):
     )
     settings = _with_warm_fraction(settings, args)
     scene = get_scene("hopper")
-    held = getattr(args, "held_dims", None)
+    held = args.held_dims  # evaluate and rewards both take --held-dims
     agent_cfg = AgentConfig(
         warm_start=bool(getattr(args, "warm_start", None)),  # the hopper replans cold unless asked
         replan_every=4 if args.replan_every is None else args.replan_every,
@@ -389,7 +389,7 @@ def _scenario_agent(args: argparse.Namespace, scenario, base, scene):
     cfg = scenario.agent_config(base, scene.state_dims)
     if args.replan_every is not None:
         cfg = replace(cfg, replan_every=base.replan_every)
-    if getattr(args, "held_dims", None) is not None:
+    if args.held_dims is not None:
         cfg = replace(cfg, held_dims=base.held_dims)
     return cfg
 
