@@ -22,15 +22,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dog_core.envs import get_layout
 from dog_core.evaluation.evaluate import evaluate_scenario
-from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
 from dog_core.goals import parse_goal
 from dog_core.models.executor import load_executor
 from dog_core.planning.agent import AgentConfig
 from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
-from dog_core.scenes import get_scene
+from dog_core.worlds.maze.scenarios import SCENARIOS
+from dog_core.worlds.registry import get_scene, get_world
 
 
 def step_cost_ms(planner: DiffusionPlanner, samples: int, repeats: int) -> float:
@@ -70,7 +69,7 @@ def measure(directory: str, episodes: int, fractions: list[float], samples: int,
             s = SCENARIOS[name]
             settings = SamplerSettings(samples=8, method="ddim", steps=10, scale=s.scale, warm_fraction=f)
             agent = AgentConfig(replan_every=12, max_steps=400, warm_start=True)
-            out = evaluate_scenario(planner, executor, get_layout("open"), s, episodes, PAPER_START, settings, agent)
+            out = evaluate_scenario(get_world("maze2d-open"), planner, executor, s, episodes, settings, agent)
             cell[name] = out.metrics["success_rate"]
         row["fractions"][str(f)] = cell
     return row

@@ -15,8 +15,8 @@ import time
 
 import mujoco
 
-from dog_core.data.generate import GenerateConfig, generate_stream
-from dog_core.envs import LAYOUT_TEXTS, get_layout
+from dog_core.worlds.maze import LAYOUT_TEXTS, get_layout
+from dog_core.worlds.maze.datasets import GenerateConfig, generate_stream
 
 
 def main() -> None:

@@ -26,16 +26,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dog_core.envs import get_layout
 from dog_core.evaluation.evaluate import evaluate_scenario
-from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
 from dog_core.goals import parse_goal
 from dog_core.models.executor import load_executor
 from dog_core.planning.agent import AgentConfig
 from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
-from dog_core.scenes import get_scene
 from dog_core.shapes import parse_shape
+from dog_core.worlds.maze.scenarios import PAPER_START, SCENARIOS
+from dog_core.worlds.registry import get_scene, get_world
 
 SCENARIO_NAMES = ("to-destination", "zero-shot", "hybrid")
 BALL_RADIUS = 0.1
@@ -88,7 +87,7 @@ def run(
     """One row per variant: per scenario, plans ok / chosen ok / latency (and closed loop)."""
     base = SamplerSettings(samples=samples, method="ddim", steps=10, grad_norm="unit")
     start = np.array([*PAPER_START, 0.0, 0.0], dtype=np.float32)
-    layout = get_layout(get_scene("maze2d-open").layout) if closed_loop else None
+    world = get_world("maze2d-open")
     rows = []
     for name, changes in variants:
         row: dict = {"variant": name, "changes": changes, "scenarios": {}}
@@ -114,7 +113,7 @@ def run(
             sc = SCENARIOS["zero-shot"]
             settings = replace(settings_for(base, changes, sc.scale), samples=8)
             cfg = AgentConfig(replan_every=12, max_steps=max_steps)
-            res = evaluate_scenario(planner, executor, layout, sc, closed_loop, PAPER_START, settings, cfg)
+            res = evaluate_scenario(world, planner, executor, sc, closed_loop, settings, cfg)
             row["closed_loop_zero_shot"] = {
                 "episodes": closed_loop,
                 "success": res.metrics["success_rate"],

@@ -3,7 +3,7 @@
     python benchmarks/hopper_height.py [--checkpoint DIR] [--episodes 6] [--max-steps 500] [--json OUT]
 
 Each row runs `episodes` closed-loop episodes from the standing start (the scenarios' start,
-`evaluate_hopper_scenario`) with one height goal, scale and replanning interval, and prints the
+`evaluate_scenario`) with one height goal, scale and replanning interval, and prints the
 mean forward speed, mean torso height (with its std over the episodes) and falls. A row's goal is
 any goal spec: `expr:-mean(z[:8])` scores only the plan's first 8 steps, `expr:-min(z)` the lowest
 point; scale 0 with a goal means no gradient, only the lowest-energy of the sampled plans chosen.
@@ -21,12 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from dog_core.data.loader import load_offline_dataset
-from dog_core.evaluation.hopper import HopperScenario, evaluate_hopper_scenario
+from dog_core.evaluation.evaluate import evaluate_scenario
 from dog_core.models.executor import load_executor
 from dog_core.planning.agent import AgentConfig
 from dog_core.planning.guided import SamplerSettings
 from dog_core.planning.planner import DiffusionPlanner
-from dog_core.scenes import get_scene
+from dog_core.worlds.base import Scenario
+from dog_core.worlds.registry import get_scene, get_world
 
 VARIANTS: list[tuple[str, str, float, int]] = [
     # (label, goal, scale, replan every)
@@ -92,9 +93,9 @@ def expert_bias_probe(episodes: int = 3, steps: int = 1000) -> None:
     could use)? The linear expert seeing vx + a and one other dim + b: its speed, height, falls."""
     import gymnasium as gym
 
-    from dog_core.data.ars import LinearPolicy
-    from dog_core.data.hopper import DEFAULT_POLICY_DIR, VX_INDEX
-    from dog_core.envs.hopper import hopper_step
+    from dog_core.worlds.hopper.ars import LinearPolicy
+    from dog_core.worlds.hopper.datasets import DEFAULT_POLICY_DIR, VX_INDEX
+    from dog_core.worlds.hopper.env import hopper_step
 
     policy, _ = LinearPolicy.load(DEFAULT_POLICY_DIR / "expert")
     w, b = policy.affine()
@@ -140,10 +141,9 @@ def main() -> None:
         tiny = ("unguided", "maximize:z alone (the scenario until it asked for speed too)", "minimize:z, the scenario")
         variants = [v for v in VARIANTS if v[0] in tiny]
 
-    scene = get_scene("hopper")
-    directory = args.checkpoint or scene.checkpoint_dir
+    world = get_world("hopper")
+    directory = args.checkpoint or world.scene.checkpoint_dir
     planner, executor = DiffusionPlanner.load(directory), load_executor(directory)
-    env = scene.make_env()
     lookahead = max(0, 4 // planner.stride - 1)  # the waypoint 4 env steps ahead, T_a = 4
     rows = []
     if not args.no_data:
@@ -157,9 +157,8 @@ def main() -> None:
             warm_start=False, replan_every=every, max_steps=args.max_steps, path_velocity=0.0, lookahead=lookahead
         )
         t0 = time.perf_counter()
-        m = evaluate_hopper_scenario(
-            planner, executor, env, HopperScenario(label, goal, scale, label), args.episodes, settings, cfg
-        ).metrics
+        sc = Scenario(label, goal, scale=scale, description=label)
+        m = evaluate_scenario(world, planner, executor, sc, args.episodes, settings, cfg).metrics
         rows.append({"label": label, "goal": goal, "scale": scale, "replan_every": every, **m})
         print(
             f"| {label} | `{goal or '-'}` | {scale:g} | {every} | {m['speed_mean']:.2f} | "

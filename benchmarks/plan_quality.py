@@ -26,11 +26,12 @@ import numpy as np
 
 from dog_core.data.loader import load_offline_dataset
 from dog_core.data.windows import FlatEpisodes, PlannerWindows
-from dog_core.envs import PointMazeEnv, get_layout
-from dog_core.models.executor import PDController, load_executor
+from dog_core.models.executor import load_executor
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.planning.tracking import track_waypoints
-from dog_core.scenes import get_scene
+from dog_core.worlds.maze import PointMazeEnv
+from dog_core.worlds.maze.controller import PDController
+from dog_core.worlds.registry import get_scene, get_world
 
 DT = 0.01
 
@@ -62,7 +63,7 @@ def main() -> None:
     ckpt = Path(args.checkpoint or scene.checkpoint_dir)
     planner = DiffusionPlanner.load(ckpt)
     executor = load_executor(ckpt)
-    layout = get_layout(scene.layout)
+    layout = get_world(args.scene).layout
     dataset = load_offline_dataset(args.dataset_id or planner.meta["dataset_id"])
     flat = FlatEpisodes.from_dataset(dataset)
     windows = PlannerWindows(flat, planner.horizon, planner.stride)

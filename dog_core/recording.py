@@ -1,14 +1,16 @@
 """Rollouts and sessions recorded to rerun `.rrd` files, so any run can be opened and replayed.
 
-One `RerunRecorder` writes one file. It holds several episodes side by side, each under its own
-name, so they compare in one viewer:
+One `RerunRecorder` writes one file, for any world: the world's `RecordingView` says how its
+static scene, a state and a plan distribution are drawn; the recorder adds what every world
+shares. It holds several episodes side by side, each under its own name, so they compare in one
+viewer:
 
-    /world/floor, /world/walls           static 3D boxes from the MuJoCo model
+    /world/...                           the world's static scene (floor, walls) from its view
     /world/obstacles                     solid obstacles (re-logged on every edit)
-    /world/<episode>/agent, .../trail    the agent's position per env step and its growing trail
-    /world/<episode>/plans, .../chosen   every replan's N plans coloured by energy, the chosen one
+    /world/<episode>/...                 the agent (maze: point and trail; hopper: body) per env step
+    /world/<episode>/plans, ...          every replan's N plans coloured by energy, the chosen one
     /energy/<episode>/total, /<term>     the chosen plan's energies, per env step
-    /speed/<episode>, /action/<episode>  per env step
+    /speed/<episode>, /action/<episode>  per env step (and other plots the view adds)
     /planning/<episode>/latency_ms       per replan; /planning/<episode>/replan: the goal spec
                                          and sampler settings in force (text)
     /events/<episode>                    goal changes, obstacle edits, arrivals, errors (text log)
@@ -27,8 +29,8 @@ import os
 import threading
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Protocol
 
-import mujoco
 import numpy as np
 
 from dog_core.errors import DogError
@@ -36,8 +38,6 @@ from dog_core.models.checkpoint import code_version
 from dog_core.shapes import Box, Circle, Shape
 
 APPLICATION_ID = "dog_playground"
-DT = 0.01
-WORLD_Z = 0.0
 
 
 class RecordingError(DogError):
@@ -80,17 +80,23 @@ def default_blueprint():
     )
 
 
-def _world_boxes(model: mujoco.MjModel, prefix: str) -> tuple[np.ndarray, np.ndarray]:
-    """Centres and half sizes of the model's box geoms named `prefix*`."""
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    centres, halves = [], []
-    for g in range(model.ngeom):
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
-        if name.startswith(prefix) and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
-            centres.append(data.geom_xpos[g].copy())
-            halves.append(model.geom_size[g].copy())
-    return np.array(centres, np.float32).reshape(-1, 3), np.array(halves, np.float32).reshape(-1, 3)
+class RecordingView(Protocol):
+    """How one world is drawn in a recording. Called with the recorder's lock held."""
+
+    def log_static(self, rec) -> None:
+        """The static scene, logged once (`static=True`) to the `rerun.RecordingStream` `rec`."""
+
+    def log_state(self, rec, episode: str, state: np.ndarray) -> None:
+        """The agent of `episode` at one env step (the stream's time is set)."""
+
+    def log_plans(self, rec, episode: str, plans: np.ndarray, energy: np.ndarray, chosen: int) -> None:
+        """One replan's N plans [N, H, D], coloured by `energy`, and the chosen one."""
+
+    def new_episode(self, episode: str) -> None:
+        """Forget what the view remembers of `episode` (a reset)."""
+
+    def end_episode(self, rec, episode: str) -> None:
+        """Log whatever the view held back of `episode` (a trail logged every few steps)."""
 
 
 def _check_writable(path: Path) -> None:
@@ -113,20 +119,17 @@ class RerunRecorder:
         *,
         scene: str,
         checkpoint: str,
-        model: mujoco.MjModel,
-        bounds: tuple[float, float, float, float],
+        view: RecordingView,
+        dt: float,
         obstacles: Sequence[Shape] = (),
         recording_name: str | None = None,
-        trail_every: int = 1,
     ) -> None:
-        """`trail_every`: env steps between re-logs of an episode's growing trail (its data grows
-        with the square of the episode length: batch evaluations use 10)."""
+        """`view`: the world's drawing (its `World.recorder` builds one); `dt`: seconds per env step."""
         rr = _rr()
         self.path = Path(path)
         _check_writable(self.path)
         self._lock = threading.Lock()
-        self.trail_every = max(1, int(trail_every))
-        self._trails: dict[str, list[tuple[float, float]]] = {}
+        self.view, self.dt = view, float(dt)
         self.failed: str | None = None
         self._closed = False
         self.rec = rr.RecordingStream(APPLICATION_ID, send_properties=True)
@@ -137,25 +140,9 @@ class RerunRecorder:
         if recording_name:
             self.rec.send_recording_name(recording_name)
         self.rec.send_property(
-            "dog", rr.AnyValues(scene=scene, checkpoint=checkpoint, code_version=code_version(), dt=DT)
+            "dog", rr.AnyValues(scene=scene, checkpoint=checkpoint, code_version=code_version(), dt=self.dt)
         )
-        x0, y0, x1, y1 = bounds
-        self.rec.log(
-            "world/floor",
-            rr.Boxes3D(
-                centers=[((x0 + x1) / 2, (y0 + y1) / 2, -0.11)],
-                half_sizes=[((x1 - x0) / 2, (y1 - y0) / 2, 0.01)],
-                colors=[(60, 80, 100)],
-                fill_mode="solid",
-            ),
-            static=True,
-        )
-        centres, halves = _world_boxes(model, "wall_")
-        self.rec.log(
-            "world/walls",
-            rr.Boxes3D(centers=centres, half_sizes=halves, colors=[(178, 128, 77)], fill_mode="solid"),
-            static=True,
-        )
+        self.view.log_static(self.rec)
         if obstacles:
             self.log_obstacles(obstacles, step=0, episode=None)
         self.flush()
@@ -163,7 +150,7 @@ class RerunRecorder:
     # -- per step / per replan -----------------------------------------------------------------
     def _at(self, step: int) -> None:
         self.rec.set_time("step", sequence=int(step))
-        self.rec.set_time("sim_time", duration=float(step) * DT)
+        self.rec.set_time("sim_time", duration=float(step) * self.dt)
 
     def log_step(
         self,
@@ -173,38 +160,25 @@ class RerunRecorder:
         action: np.ndarray | None,
         energies: Mapping[str, float] | None = None,
     ) -> None:
-        """The agent after env step `step` (0: the start): point, trail, action, energies, speed."""
+        """The agent after env step `step` (0: the start), its action and the plan's energies."""
         if not self.active:
             return
         rr = _rr()
-        x, y = float(state[0]), float(state[1])
         with self._lock:
-            trail = self._trails.setdefault(episode, [])
-            trail.append((x, y))
             self._at(step)
-            self.rec.log(f"world/{episode}/agent", rr.Points3D([(x, y, WORLD_Z)], radii=0.1, colors=[(30, 100, 230)]))
-            if len(trail) >= 2 and (len(trail) - 1) % self.trail_every == 0:
-                self._log_trail(episode, trail)
-            if len(state) >= 4:
-                self.rec.log(f"speed/{episode}", rr.Scalars(float(np.hypot(state[2], state[3]))))
+            self.view.log_state(self.rec, episode, np.asarray(state, np.float64))
             if action is not None:
                 self.rec.log(f"action/{episode}", rr.Scalars(np.asarray(action, np.float64)))
             for name, value in (energies or {}).items():
                 self.rec.log(f"energy/{episode}/{name.replace('#', '_')}", rr.Scalars(float(value)))
 
-    def _log_trail(self, episode: str, trail: list[tuple[float, float]]) -> None:
-        pts = np.c_[np.array(trail, np.float32), np.full(len(trail), WORLD_Z + 0.01, np.float32)]
-        self.rec.log(f"world/{episode}/trail", _rr().LineStrips3D([pts], radii=0.015, colors=[(90, 170, 255)]))
-
     def end_episode(self, episode: str, step: int) -> None:
-        """Log the episode's whole trail at its last step (whatever `trail_every` skipped)."""
+        """Log what the view held back of the episode at its last step (a trail logged every few steps)."""
         if not self.active:
             return
         with self._lock:
-            trail = self._trails.get(episode, [])
-            if len(trail) >= 2:
-                self._at(step)
-                self._log_trail(episode, trail)
+            self._at(step)
+            self.view.end_episode(self.rec, episode)
 
     def log_replan(
         self,
@@ -221,17 +195,9 @@ class RerunRecorder:
         if not self.active:
             return
         rr = _rr()
-        xy = np.asarray(plans[..., :2], np.float32)
-        strips = np.concatenate([xy, np.full((*xy.shape[:2], 1), WORLD_Z + 0.02, np.float32)], axis=-1)
         with self._lock:
             self._at(step)
-            self.rec.log(
-                f"world/{episode}/plans", rr.LineStrips3D(list(strips), radii=0.006, colors=energy_colors(energy))
-            )
-            self.rec.log(
-                f"world/{episode}/chosen",
-                rr.LineStrips3D([strips[chosen] + np.float32([0, 0, 0.005])], radii=0.02, colors=[(255, 255, 255)]),
-            )
+            self.view.log_plans(self.rec, episode, np.asarray(plans), np.asarray(energy), int(chosen))
             self.rec.log(f"planning/{episode}/latency_ms", rr.Scalars(float(latency_ms)))
             self.rec.log(
                 f"planning/{episode}/replan",
@@ -280,9 +246,9 @@ class RerunRecorder:
             self.log_event(episode, step, "obstacles: " + (" ; ".join(s.to_spec() for s in obstacles) or "none"))
 
     def new_trail(self, episode: str) -> None:
-        """Start `episode`'s trail afresh (a reset)."""
+        """Start `episode` afresh (a reset): the view forgets its trail."""
         with self._lock:
-            self._trails.pop(episode, None)
+            self.view.new_episode(episode)
 
     # -- durability ----------------------------------------------------------------------------
     def flush(self) -> None:
@@ -309,94 +275,3 @@ class RerunRecorder:
     def active(self) -> bool:
         """Still writing: not closed and no disk error so far."""
         return self.failed is None and not self._closed
-
-
-class HopperRecorder(RerunRecorder):
-    """The hopper's recordings: the body as capsule segments every step, the chosen plan as ghost
-    poses and every plan's torso path at each replan, speed and height as plots.
-
-    The observation has no forward position, so each episode's x is integrated from its vx
-    (exact up to the trapezoid rule: the env's vx is the torso's own, clipped only beyond 10 m/s).
-    """
-
-    def __init__(
-        self, path: str | Path, *, scene: str, checkpoint: str, model: mujoco.MjModel, dt: float, **kw
-    ) -> None:
-        from dog_core.envs.hopper_pose import HopperPoser
-
-        self.dt = float(dt)
-        self.poser = HopperPoser(model)
-        self._x: dict[str, tuple[float, float]] = {}  # episode -> (x, last vx)
-        super().__init__(path, scene=scene, checkpoint=checkpoint, model=model, bounds=(-2.0, -1.0, 60.0, 1.0), **kw)
-        rr = _rr()
-        self.rec.log(
-            "world/floor",
-            rr.Boxes3D(
-                centers=[(29.0, 0.0, -0.01)], half_sizes=[(31.0, 1.0, 0.01)], colors=[(60, 80, 100)], fill_mode="solid"
-            ),
-            static=True,
-        )
-
-    def _at(self, step: int) -> None:
-        self.rec.set_time("step", sequence=int(step))
-        self.rec.set_time("sim_time", duration=float(step) * self.dt)
-
-    def new_trail(self, episode: str) -> None:
-        super().new_trail(episode)
-        with self._lock:
-            self._x.pop(episode, None)
-
-    def _advance_x(self, episode: str, vx: float) -> float:
-        x, last = self._x.get(episode, (0.0, None))
-        if last is not None:
-            x += 0.5 * (vx + last) * self.dt
-        self._x[episode] = (x, vx)
-        return x
-
-    def log_step(self, episode, step, state, action, energies=None) -> None:
-        if not self.active:
-            return
-        rr = _rr()
-        state = np.asarray(state, np.float64)
-        with self._lock:
-            x = self._advance_x(episode, float(state[5]))
-            segs = self.poser.segments(x, state)
-            self._at(step)
-            self.rec.log(
-                f"world/{episode}/body", rr.LineStrips3D(list(segs), radii=self.poser.radii, colors=[(204, 153, 102)])
-            )
-            self.rec.log(f"speed/{episode}", rr.Scalars(float(state[5])))
-            self.rec.log(f"height/{episode}", rr.Scalars(float(state[0])))
-            if action is not None:
-                self.rec.log(f"action/{episode}", rr.Scalars(np.asarray(action, np.float64)))
-            for name, value in (energies or {}).items():
-                self.rec.log(f"energy/{episode}/{name.replace('#', '_')}", rr.Scalars(float(value)))
-
-    def end_episode(self, episode: str, step: int) -> None:
-        pass  # no trail: the body is logged every step
-
-    def log_replan(self, episode, step, plans, energy, chosen, goal_spec, settings, latency_ms) -> None:
-        if not self.active:
-            return
-        rr = _rr()
-        with self._lock:
-            x0 = self._x.get(episode, (0.0, None))[0]
-            vx = plans[..., 5].astype(np.float64)
-            x = x0 + np.concatenate(
-                [np.zeros((len(plans), 1)), np.cumsum(0.5 * (vx[:, 1:] + vx[:, :-1]) * self.dt, axis=1)], axis=1
-            )
-            torso = np.stack([x, np.zeros_like(x), plans[..., 0]], axis=-1).astype(np.float32)
-            ghosts = self.poser.plan_segments(x0, plans[chosen], self.dt)
-            self._at(step)
-            self.rec.log(
-                f"world/{episode}/plans", rr.LineStrips3D(list(torso), radii=0.004, colors=energy_colors(energy))
-            )
-            self.rec.log(
-                f"world/{episode}/ghosts",
-                rr.LineStrips3D(list(ghosts.reshape(-1, 2, 3)), radii=0.01, colors=[(255, 255, 255, 90)]),
-            )
-            self.rec.log(f"planning/{episode}/latency_ms", rr.Scalars(float(latency_ms)))
-            self.rec.log(
-                f"planning/{episode}/replan",
-                rr.TextLog(f"goal: {goal_spec or '(none)'} | {settings} | {latency_ms:.0f} ms", level="DEBUG"),
-            )

@@ -16,10 +16,10 @@ import pytest
 from gymnasium.envs.registration import EnvSpec
 from minari.data_collector import EpisodeBuffer
 
-from dog_core.data.generate import GenerateConfig, generate_stream, summarize
 from dog_core.data.loader import OfflineDataset, load_offline_dataset, pointmaze_to_dog_frame, union_of
-from dog_core.envs import get_layout
 from dog_core.errors import DogError
+from dog_core.worlds.maze import get_layout
+from dog_core.worlds.maze.datasets import GenerateConfig, generate_stream, summarize
 
 
 def run_cli(*args, env=None, timeout=120):
@@ -93,8 +93,10 @@ def test_generate_refuses_bad_input_in_one_line(minari_root, args, message):
     ],
 )
 def test_a_missing_dataset_names_the_command_that_makes_it(minari_root, dataset_id, command):
+    from dog_core.worlds.registry import load_dataset
+
     with pytest.raises(DogError, match="not found") as err:
-        load_offline_dataset(dataset_id)
+        load_dataset(dataset_id)
     assert command in str(err.value)
 
 

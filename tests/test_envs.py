@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from dog_core.envs import PointMazeEnv, get_layout, maze_env_id, parse_layout
 from dog_core.errors import DogError
-from dog_core.scenes import SCENES, get_scene
 from dog_core.shapes import Box, Circle, parse_shape
+from dog_core.worlds.maze import PointMazeEnv, get_layout, maze_env_id, parse_layout
+from dog_core.worlds.registry import SCENES, get_scene
 
 PENETRATION = 0.05  # most a solid may be entered on impact (measured: 0.022 at 5 m/s)
 

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from dog_core.evaluation.scenarios import SCENARIOS, get_scenarios
+from dog_core.worlds.maze.scenarios import SCENARIOS, get_scenarios
 
 
 def run_cli(*args, timeout=600):
@@ -62,7 +62,7 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
     assert m["episodes"] == 3 and "rank" in report["scenarios"]["hybrid"]
     assert m["guidance_scale"] == SCENARIOS["hybrid"].scale  # no --scale: the scenario's own
     assert report["scenarios"]["hybrid"]["rank"]["guidance_scale"] == 0.0  # sample-and-rank: unguided
-    assert m["warm_start"] is SCENARIOS["hybrid"].warm_start is True  # no --warm-start: the scenario's own
+    assert m["warm_start"] is True and "warm_start" not in SCENARIOS["hybrid"].agent  # no --warm-start: the world's
     data = np.load(out_npz)
     states = data["hybrid/guided/states"]
     assert states.shape == (3, 61, 4) and list(data["dims"]) == ["x", "y", "vx", "vy"]
@@ -111,7 +111,7 @@ def test_warm_start_and_lookahead_flags_override_each_scenarios_own(tmp_path):
     r = run_cli("--scenario", "move-faraway", *common)
     assert r.returncode == 0, r.stderr
     m = json.loads(out.read_text())["scenarios"]["move-faraway"]["guided"]
-    assert m["warm_start"] is False and m["lookahead"] == SCENARIOS["move-faraway"].lookahead == 1
+    assert m["warm_start"] is False and m["lookahead"] == SCENARIOS["move-faraway"].agent["lookahead"] == 1
     r = run_cli("--scenario", "move-faraway", "--warm-start", "--warm-fraction", "0.2", "--lookahead", "0", *common)
     assert r.returncode == 0, r.stderr
     report = json.loads(out.read_text())

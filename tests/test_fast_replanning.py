@@ -14,7 +14,7 @@ from dog_core.goals import parse_goal
 from dog_core.planning.agent import anchor_plans, shift_plans
 from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
-from dog_core.scenes import get_scene
+from dog_core.worlds.registry import get_scene
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +54,7 @@ def test_shift_plans_drops_the_past_and_extends_the_end():
     plans = np.zeros((1, 2, 8, 4), np.float32)
     plans[..., 0] = np.arange(8)  # x = i, moving at vx = 50 m/s so one plan step of stride 2 is 1 m
     plans[..., 2] = 50.0
-    out = shift_plans(plans, 3)
+    out = shift_plans(plans, 3, ((0, 2), (1, 3)), 0.02)
     np.testing.assert_allclose(out[0, 0, :5, 0], [3, 4, 5, 6, 7])
     np.testing.assert_allclose(out[0, 0, 5:, 0], [8, 9, 10])
     assert out.shape == plans.shape
@@ -64,7 +64,7 @@ def test_anchor_plans_moves_the_plans_onto_the_agent():
     plans = np.zeros((2, 3, 5, 4), np.float32)
     plans[..., 0] = np.arange(5)
     now = np.array([[1.0, 2.0, 0.5, 0.0], [0.0, 0.0, 0.0, 0.0]], np.float32)
-    out = anchor_plans(plans, now)
+    out = anchor_plans(plans, now, ((0, 2), (1, 3)))
     np.testing.assert_allclose(out[0, :, :, 0], np.arange(5)[None].repeat(3, 0) + 1.0)
     np.testing.assert_allclose(out[0, :, 1:, 1], 2.0)
     np.testing.assert_allclose(out[:, :, 0], now[:, None].repeat(3, 1))
@@ -113,11 +113,11 @@ def test_the_fast_planner_keeps_zero_shot_in_closed_loop():
     in the bench, README); unguided it mostly fails."""
     from dataclasses import replace
 
-    from dog_core.envs import get_layout
     from dog_core.evaluation.evaluate import evaluate_scenario
-    from dog_core.evaluation.scenarios import PAPER_START, SCENARIOS
     from dog_core.models.executor import load_executor
     from dog_core.planning.agent import AgentConfig
+    from dog_core.worlds.maze.scenarios import SCENARIOS
+    from dog_core.worlds.registry import get_world
 
     scene = get_scene("maze2d-open")
     fast = DiffusionPlanner.load(scene.playground_checkpoint_dir)
@@ -127,6 +127,6 @@ def test_the_fast_planner_keeps_zero_shot_in_closed_loop():
     agent = AgentConfig(replan_every=12, max_steps=400, warm_start=True)
     rate = {}
     for name, s in (("guided", settings), ("unguided", replace(settings, scale=0.0))):
-        out = evaluate_scenario(fast, executor, get_layout("open"), sc, 20, PAPER_START, s, agent)
+        out = evaluate_scenario(get_world("maze2d-open"), fast, executor, sc, 20, s, agent)
         rate[name] = out.metrics["success_rate"]
     assert rate["guided"] >= 0.8 and rate["guided"] >= rate["unguided"] + 0.3, rate

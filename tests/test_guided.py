@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 import torch
 
-from dog_core.envs import PointMazeEnv
 from dog_core.errors import DogError
 from dog_core.goals import Goal, parse_goal
 from dog_core.goals.terms import GoalTerm
@@ -22,7 +21,9 @@ from dog_core.planning.agent import Agent, AgentConfig
 from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.planning.waypoints import position_velocity_pairs, with_path_velocities
-from dog_core.scenes import get_scene
+from dog_core.worlds.maze import PointMazeEnv
+from dog_core.worlds.maze.episodes import MazeEpisodes
+from dog_core.worlds.registry import get_scene
 
 SCENE = get_scene("maze2d-open")
 FAST = SamplerSettings(samples=48, method="ddim", steps=15, scale=0.1)
@@ -131,18 +132,17 @@ def test_agent_reaches_a_target_and_accepts_a_new_goal(planner):
     agent = Agent(
         planner,
         executor,
-        env,
         parse_goal("reach:x=5,y=5,at=any", planner.state_dims),
         settings,
         AgentConfig(replan_every=12, max_steps=300),
     )
     near = lambda target: lambda s: np.linalg.norm(s[:, :2] - np.array(target), axis=1) < 0.5  # noqa: E731
-    out = agent.run(np.array([[3.0, 3.0], [1.0, 1.0], [2.0, 4.0]]), seed=0, done_fn=near((5.0, 5.0)))
+    out = agent.run(MazeEpisodes(env, np.array([[3.0, 3.0], [1.0, 1.0], [2.0, 4.0]])), seed=0, done_fn=near((5.0, 5.0)))
     assert (out.done_step < 300).all(), out.done_step  # every episode arrived (a corner-to-corner run is 5.7 m)
     assert out.states.shape == (3, 301, 4) and np.isnan(out.states[:, -1]).all()  # NaN after arrival
     # A new goal is taken at once: the next run heads for it.
     agent.set_goal(parse_goal("reach:x=1,y=5,at=any", planner.state_dims))
-    out2 = agent.run(np.array([[5.0, 5.0]]), seed=1, done_fn=near((1.0, 5.0)))
+    out2 = agent.run(MazeEpisodes(env, np.array([[5.0, 5.0]])), seed=1, done_fn=near((1.0, 5.0)))
     assert out2.done_step[0] < 300
 
 

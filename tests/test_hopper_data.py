@@ -11,20 +11,20 @@ import numpy as np
 import pytest
 
 from dog_core.cli import main
-from dog_core.data.ars import ARSConfig, EpisodeRunner, LinearPolicy, train
-from dog_core.data.hopper import (
+from dog_core.data.loader import load_offline_dataset
+from dog_core.errors import DogError
+from dog_core.worlds.hopper.ars import ARSConfig, EpisodeRunner, LinearPolicy, train
+from dog_core.worlds.hopper.datasets import (
     DEFAULT_POLICY_DIR,
     LEVELS,
     SPEEDS_MAX_BIAS,
-    VX_INDEX,
     load_behaviour,
     parse_levels,
     speed_bias,
     write_episodes,
 )
-from dog_core.data.loader import load_offline_dataset
-from dog_core.errors import DogError
-from dog_core.scenes import get_scene
+from dog_core.worlds.hopper.env import VX
+from dog_core.worlds.registry import get_scene
 
 TINY_ITERATIONS = 20
 TINY_STEPS = 1500
@@ -48,7 +48,7 @@ def tiny(tmp_path_factory):
 
 def test_scene_names_its_dims():
     scene = get_scene("hopper")
-    assert scene.state_dim == 11 and scene.layout is None
+    assert scene.state_dim == 11 and scene.family == "hopper"
     assert scene.dim_index("z") == 0 and scene.dim_index("vx") == 5
     assert len(scene.action_dims) == 3
 
@@ -95,9 +95,9 @@ def test_a_raised_speed_reading_slows_the_shipped_expert_and_it_stays_up():
     w, b = policy.affine()
     runner = EpisodeRunner("Hopper-v5", 400)
     plain = runner.run(w, b, seed=1)
-    biased = runner.run(w, b, seed=1, offsets=np.outer(np.full(400, 0.5), w[:, VX_INDEX]))
+    biased = runner.run(w, b, seed=1, offsets=np.outer(np.full(400, 0.5), w[:, VX]))
     assert plain.steps == biased.steps == 400
-    vx_plain, vx_biased = plain.observations[100:, VX_INDEX].mean(), biased.observations[100:, VX_INDEX].mean()
+    vx_plain, vx_biased = plain.observations[100:, VX].mean(), biased.observations[100:, VX].mean()
     assert vx_biased < 0.75 * vx_plain, (vx_plain, vx_biased)
 
 

@@ -13,30 +13,25 @@ import numpy as np
 import pytest
 import torch
 
-from dog_core.data.ars import EpisodeRunner, LinearPolicy
-from dog_core.data.hopper import DEFAULT_POLICY_DIR
-from dog_core.envs.episodes import HopperEpisodes
 from dog_core.errors import DogError
-from dog_core.evaluation.hopper import (
-    D4RL_HOPPER_EXPERT,
-    D4RL_HOPPER_RANDOM,
-    HOPPER_SCENARIOS,
-    LEVEL_CHECKPOINTS,
-    REWARD_GOAL,
-    HopperScenario,
-    evaluate_hopper_scenario,
-    normalized_return,
-    run_policy,
-)
+from dog_core.evaluation.evaluate import evaluate_scenario, scenario_agent_config
 from dog_core.goals import parse_goal
 from dog_core.models.bc import load_bc
 from dog_core.models.executor import load_executor
 from dog_core.planning.agent import Agent, AgentConfig
 from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
-from dog_core.scenes import ASSETS, get_scene
+from dog_core.worlds.base import Scenario
+from dog_core.worlds.hopper.ars import EpisodeRunner, LinearPolicy
+from dog_core.worlds.hopper.datasets import DEFAULT_POLICY_DIR
+from dog_core.worlds.hopper.episodes import HopperEpisodes
+from dog_core.worlds.hopper.metrics import D4RL_HOPPER_EXPERT, D4RL_HOPPER_RANDOM, normalized_return
+from dog_core.worlds.hopper.rewards import LEVEL_CHECKPOINTS, REWARD_GOAL, run_policy
+from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS
+from dog_core.worlds.registry import ASSETS, get_world
 
-SCENE = get_scene("hopper")
+WORLD = get_world("hopper")
+SCENE = WORLD.scene
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +87,7 @@ def test_agent_ends_an_episode_when_the_hopper_falls(planner):
 
     settings = SamplerSettings(samples=2, method="ddim", steps=2, scale=0.0)
     agent = Agent(
-        planner, Flail(), None, parse_goal("", SCENE.state_dims), settings, AgentConfig(max_steps=300, warm_start=False)
+        planner, Flail(), parse_goal("", SCENE.state_dims), settings, AgentConfig(max_steps=300, warm_start=False)
     )
     out = agent.run(HopperEpisodes(gym.make("Hopper-v5"), [0, 1]))
     assert out.terminated.all() and (out.done_step < 300).all()
@@ -111,15 +106,15 @@ def test_the_executor_is_handed_held_dims_at_the_states_value(planner):
 
     vx = SCENE.dim_index("vx")
     base = AgentConfig(max_steps=6, warm_start=False)
-    faster = HOPPER_SCENARIOS["faster"].agent_config(base, SCENE.state_dims)
+    faster = scenario_agent_config(HOPPER_SCENARIOS["faster"], base, SCENE.state_dims, set())
     assert (faster.held_dims, faster.replan_every) == ((vx,), 2)
-    assert HOPPER_SCENARIOS["slower"].agent_config(base, SCENE.state_dims).held_dims == ()
+    assert scenario_agent_config(HOPPER_SCENARIOS["slower"], base, SCENE.state_dims, set()).held_dims == ()
     settings = SamplerSettings(samples=2, method="ddim", steps=2, scale=0.1)
     goal = parse_goal("maximize:vx", SCENE.state_dims)
     for held in ((), (vx,)):
         seen.clear()
         cfg = AgentConfig(max_steps=6, replan_every=2, warm_start=False, held_dims=held)
-        Agent(planner, Spy(), None, goal, settings, cfg).run(HopperEpisodes(gym.make("Hopper-v5"), [0, 1]))
+        Agent(planner, Spy(), goal, settings, cfg).run(HopperEpisodes(gym.make("Hopper-v5"), [0, 1]))
         states = np.stack([s for s, _ in seen])
         waypoints = np.stack([w for _, w in seen])
         assert len(seen) == 6
@@ -130,7 +125,7 @@ def test_the_executor_is_handed_held_dims_at_the_states_value(planner):
         else:  # guided towards speed, the plan's vx 4 steps ahead is not the standing start's
             assert np.abs(waypoints[..., vx] - states[..., vx]).min() > 1e-3
     with pytest.raises(DogError, match="held_dims"):
-        Agent(planner, Spy(), None, goal, settings, AgentConfig(held_dims=(SCENE.state_dim,)))
+        Agent(planner, Spy(), goal, settings, AgentConfig(held_dims=(SCENE.state_dim,)))
 
 
 def _mid_gait_state() -> np.ndarray:
@@ -158,14 +153,12 @@ def test_guided_plans_move_speed_and_height_the_way_the_goal_asks(planner):
     assert high > low + 0.03, (high, low)
 
 
-def _closed_loop(
-    planner, executor, scenario: str | HopperScenario, episodes: int, max_steps: int, samples: int = 4
-) -> dict:
+def _closed_loop(planner, executor, scenario: str | Scenario, episodes: int, max_steps: int, samples: int = 4) -> dict:
     sc = HOPPER_SCENARIOS[scenario] if isinstance(scenario, str) else scenario
     settings = SamplerSettings(samples=samples, method="ddim", steps=10, scale=sc.scale)
-    base = AgentConfig(max_steps=max_steps, warm_start=False, path_velocity=0.0, lookahead=SCENE.waypoint_lookahead)
-    cfg = sc.agent_config(base, SCENE.state_dims)  # the scenario's replan interval and held dims
-    return evaluate_hopper_scenario(planner, executor, gym.make("Hopper-v5"), sc, episodes, settings, cfg).metrics
+    base = replace(WORLD.agent_defaults(), max_steps=max_steps)
+    cfg = scenario_agent_config(sc, base, SCENE.state_dims, set())  # the scenario's replan interval and held dims
+    return evaluate_scenario(WORLD, planner, executor, sc, episodes, settings, cfg).metrics
 
 
 @pytest.fixture(scope="module")
@@ -230,14 +223,14 @@ def test_bc_baseline_stays_up_for_a_while():
     ],
 )
 def test_cli_replan_and_held_dims_are_each_scenarios_unless_given_for_all(flags, expect):
-    from dog_core.cli import _hopper_settings, _scenario_agent, build_parser
+    from dog_core.cli import parse
 
     for name, (every, held) in expect.items():
         command = "rewards" if name == "rewards" else "evaluate"
-        args = build_parser().parse_args([command, *(("--scene", "hopper") if command == "evaluate" else ()), *flags])
-        _, base = _hopper_settings(args)
+        args = parse([command, *(("--scene", "hopper") if command == "evaluate" else ()), *flags])
+        base, fixed = args.agent(WORLD.agent_defaults(), SCENE.state_dims)
         sc = REWARD_GOAL if name == "rewards" else HOPPER_SCENARIOS[name]
-        cfg = _scenario_agent(args, sc, base, SCENE)
+        cfg = scenario_agent_config(sc, base, SCENE.state_dims, fixed)
         assert (cfg.replan_every, tuple(SCENE.state_dims[d] for d in cfg.held_dims)) == (every, held), name
 
 
@@ -254,7 +247,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
         (("rewards", "--levels", "expert-ish"), "expert-ish"),
         (("rewards", "--levels", "medium-expert", "--goal", "maximize:height"), "height"),
         (("evaluate", "--scene", "hopper", "--held-dims", "vx,speed"), "speed"),
-        (("evaluate", "--scene", "maze2d-open", "--held-dims", "vx"), "--held-dims"),
+        (("evaluate", "--scene", "maze2d-open", "--held-dims", "speed"), "--held-dims: unknown dim speed"),
     ],
 )
 def test_cli_refuses_bad_hopper_input_in_one_line(args, needle):

@@ -13,16 +13,17 @@ import numpy as np
 import pytest
 from conftest import column_values, read_rrd
 
-from dog_core.envs import get_layout
-from dog_core.envs.point_maze import PointMazeEnv
 from dog_core.goals import parse_goal
 from dog_core.models.executor import load_executor
 from dog_core.planning.agent import Agent, AgentConfig
 from dog_core.planning.guided import SamplerSettings
 from dog_core.planning.planner import DiffusionPlanner
-from dog_core.recording import RecordingError, RerunRecorder
-from dog_core.scenes import get_scene
+from dog_core.recording import RecordingError
 from dog_core.shapes import parse_shape
+from dog_core.worlds.maze import get_layout
+from dog_core.worlds.maze.env import PointMazeEnv
+from dog_core.worlds.maze.episodes import MazeEpisodes
+from dog_core.worlds.registry import get_scene, get_world
 
 SCENE = get_scene("maze2d-open")
 
@@ -33,33 +34,25 @@ def models():
 
 
 def recorder(path, layout, obstacles=()):
-    return RerunRecorder(
-        path,
-        scene=SCENE.name,
-        checkpoint="test",
-        model=PointMazeEnv(layout).model,
-        bounds=layout.bounds,
-        obstacles=obstacles,
-    )
+    return get_world(SCENE.name).recorder(path, "test", "test", obstacles=obstacles)
 
 
 def test_agent_rollout_recording_matches_what_ran(models, tmp_path):
     planner, executor = models
-    layout = get_layout(SCENE.layout)
+    layout = get_layout("open")
     box = parse_shape("box,x0=3.5,y0=2.5,x1=4.5,y1=4.5")
     env = PointMazeEnv(layout, obstacles=[box])
     goal = parse_goal("reach:x=5,y=3,at=any ; avoid:box,x0=3.5,y0=2.5,x1=4.5,y1=4.5,w=20", planner.state_dims)
     agent = Agent(
         planner,
         executor,
-        env,
         goal,
         SamplerSettings(samples=4, method="ddim", steps=3, scale=0.1),
         AgentConfig(replan_every=10, max_steps=35),
     )
     path = tmp_path / "run.rrd"
     rec = recorder(path, layout, obstacles=[box])
-    rollout = agent.run(np.array([[3.0, 3.0], [2.0, 2.0]]), recorder=rec, episode_names=["a", "b"])
+    rollout = agent.run(MazeEpisodes(env, np.array([[3.0, 3.0], [2.0, 2.0]])), observer=rec, episode_names=["a", "b"])
     rec.close()
     assert rollout.recording_error is None
     rows, static, chunks = read_rrd(path)
@@ -89,7 +82,7 @@ def test_agent_rollout_recording_matches_what_ran(models, tmp_path):
 
 
 def test_bad_path_is_refused_with_its_reason(tmp_path):
-    layout = get_layout(SCENE.layout)
+    layout = get_layout("open")
     with pytest.raises(RecordingError, match="does not exist"):
         recorder(tmp_path / "missing" / "x.rrd", layout)
     with pytest.raises(RecordingError, match="is a directory"):
@@ -116,7 +109,7 @@ def test_bad_path_is_refused_with_its_reason(tmp_path):
 
 def test_a_disk_error_stops_the_recording_not_the_rollout(models, tmp_path, monkeypatch):
     planner, executor = models
-    layout = get_layout(SCENE.layout)
+    layout = get_layout("open")
     rec = recorder(tmp_path / "full.rrd", layout)
 
     def disk_full(**_):
@@ -126,12 +119,11 @@ def test_a_disk_error_stops_the_recording_not_the_rollout(models, tmp_path, monk
     agent = Agent(
         planner,
         executor,
-        PointMazeEnv(layout),
         parse_goal("reach:x=5,y=5", planner.state_dims),
         SamplerSettings(samples=2, method="ddim", steps=2),
         AgentConfig(replan_every=10, max_steps=12),
     )
-    rollout = agent.run(np.array([[3.0, 3.0]]), recorder=rec)
+    rollout = agent.run(MazeEpisodes(PointMazeEnv(layout), np.array([[3.0, 3.0]])), observer=rec)
     assert np.isfinite(rollout.states[0, -1]).all()  # the rollout ran to the end
     assert "No space left" in rollout.recording_error and not rec.active
     rec.log_step("x", 1, np.zeros(4), None)  # a stopped recorder ignores further logs

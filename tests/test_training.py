@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 import torch
 
-from dog_core.data.generate import GenerateConfig, generate_stream
 from dog_core.data.loader import OfflineDataset
-from dog_core.envs import get_layout
 from dog_core.models.executor import ExecutorConfig, load_executor
 from dog_core.models.unet import UnetConfig
 from dog_core.planning.planner import DiffusionPlanner
-from dog_core.scenes import get_scene
 from dog_core.training.loop import LoopConfig
 from dog_core.training.train import ExecutorTrainConfig, PlannerTrainConfig, train_executor, train_planner
+from dog_core.worlds.maze import get_layout
+from dog_core.worlds.maze.datasets import GenerateConfig, generate_stream
+from dog_core.worlds.registry import get_scene
 
 SCENE = get_scene("maze2d-open")
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dog_core.data.waypoints import ShortestPaths, WaypointController, grid_distances
-from dog_core.envs import LAYOUT_TEXTS, PointMazeEnv, get_layout
+from dog_core.worlds.maze import LAYOUT_TEXTS, PointMazeEnv, get_layout
+from dog_core.worlds.maze.expert import ShortestPaths, WaypointController, grid_distances
 
 
 def farthest_pair(layout):

@@ -57,22 +57,10 @@ def pointmaze_to_dog_frame(states: np.ndarray, maze_map: list[list]) -> np.ndarr
     return out
 
 
-def generate_command(dataset_id: str) -> str:
-    """The `generate` command that makes `dataset_id`, for "not found" errors: a hopper level's id
-    needs `--scene hopper --level L` (with only `--dataset-id` the maze generator would take it)."""
-    from dog_core.data.hopper import level_of
-    from dog_core.scenes import SCENES
-
-    if (level := level_of(dataset_id)) is not None:
-        return f"python -m dog_core generate --scene hopper --level {level}"
-    for scene in SCENES.values():
-        if scene.layout is not None and dataset_id == scene.default_dataset_id:
-            return f"python -m dog_core generate --scene {scene.name}"
-    return f"python -m dog_core generate --scene SCENE --dataset-id {dataset_id}"
-
-
-def load_offline_dataset(dataset_id: str) -> OfflineDataset:
-    """Read a local Minari dataset into flat episodes; dict observations are converted."""
+def load_offline_dataset(dataset_id: str, make_command: str | None = None) -> OfflineDataset:
+    """Read a local Minari dataset into flat episodes; dict observations are converted.
+    `make_command`: the command a "not found" error tells the user to run (the registry's
+    `generate_command` knows which world makes which id)."""
     import minari
 
     try:
@@ -82,7 +70,8 @@ def load_offline_dataset(dataset_id: str) -> OfflineDataset:
 
         raise DogError(
             f"dataset {dataset_id!r} not found in the Minari root ({get_dataset_path()}); make it with "
-            f"`{generate_command(dataset_id)}` or set MINARI_DATASETS_PATH"
+            f"`{make_command or f'python -m dog_core generate --scene SCENE --dataset-id {dataset_id}'}` or set "
+            "MINARI_DATASETS_PATH"
         ) from None
     except Exception as e:  # corrupt metadata or hdf5
         raise DogError(f"dataset {dataset_id!r} could not be read: {e}") from None

@@ -1,27 +1,30 @@
 """The closed-loop agent (the paper's Algorithm 1) over a batch of episodes run in lockstep.
 
-Every `replan_every` env steps (and at once after `set_goal`) one batched guided-sampling call
-plans for all live episodes; between replans each episode heads for the plan state due
-(`lookahead` plan steps past the elapsed time) through the executor or the PD controller;
-MuJoCo steps every episode. Goals that need the history get the executed states so far.
+One loop, as steps: `replan_due(t)`, `plan(states, t)` (one batched guided-sampling call for
+every episode, warm-started from the last plans while the goal holds), `follow(plan, t)` and
+`act(states, t)` (the plan state due, `lookahead` plan steps past the elapsed time, made into
+an action by the executor). `run` composes them over an `EpisodeBatch` for the headless
+commands and the benchmarks; each playground tab calls the same steps, planning on its worker
+thread while its rollout thread acts. Goals that need the history get the executed states so
+far. Recording is an observer (`RolloutObserver`) the loop calls; planning imports no recorder.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 import torch
 
-from dog_core.envs.episodes import EpisodeBatch, MazeEpisodes
-from dog_core.envs.point_maze import PointMazeEnv
 from dog_core.errors import DogError
 from dog_core.goals.goal import Goal
+from dog_core.planning.episodes import EpisodeBatch
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.planning.waypoints import held_waypoints, position_velocity_pairs, with_path_velocities
-from dog_core.recording import RecordingError, RerunRecorder
 
 
 @dataclass(frozen=True)
@@ -76,12 +79,12 @@ class Rollout:
 def shift_plans(
     plans: np.ndarray,
     plan_steps: float,
-    pairs: tuple[tuple[int, int], ...] = ((0, 2), (1, 3)),
-    step_seconds: float = 0.02,
+    pairs: tuple[tuple[int, int], ...],
+    step_seconds: float,
 ) -> np.ndarray:
     """Plans [..., H, D] advanced by `plan_steps` (rounded): the states that passed are dropped and
-    the end is extended at the last planned velocity of each (position, velocity) pair (other
-    dims held). The defaults are the maze's (x, vx), (y, vy) at stride 2."""
+    the end is extended at the last planned velocity of each (position, velocity) pair of dims
+    (other dims held), `step_seconds` apart."""
     k = int(round(plan_steps))
     if k <= 0:
         return plans.copy()
@@ -96,9 +99,7 @@ def shift_plans(
     return np.concatenate([kept, tail], axis=-2)
 
 
-def anchor_plans(
-    plans: np.ndarray, states: np.ndarray, pairs: tuple[tuple[int, int], ...] = ((0, 2), (1, 3))
-) -> np.ndarray:
+def anchor_plans(plans: np.ndarray, states: np.ndarray, pairs: tuple[tuple[int, int], ...]) -> np.ndarray:
     """Translate each episode's plans [E, N, H, D] in their position dims so their first state is
     where the agent is now ([E, D]): the executed path drifts from the plan, and a warm start should
     not inherit the gap."""
@@ -125,49 +126,159 @@ def warm_start_plans(
     return anchor_plans(shifted, states, pairs)
 
 
+class RolloutObserver(Protocol):
+    """What the loop tells a recorder (`dog_core.recording.RerunRecorder` is one)."""
+
+    @property
+    def active(self) -> bool: ...
+
+    def new_trail(self, episode: str) -> None: ...
+
+    def log_step(
+        self,
+        episode: str,
+        step: int,
+        state: np.ndarray,
+        action: np.ndarray | None,
+        energies: Mapping[str, float] | None = None,
+    ) -> None: ...
+
+    def log_event(self, episode: str, step: int, text: str, level: str = "INFO") -> None: ...
+
+    def log_replan(
+        self,
+        episode: str,
+        step: int,
+        plans: np.ndarray,
+        energy: np.ndarray,
+        chosen: int,
+        goal_spec: str,
+        settings: str,
+        latency_ms: float,
+    ) -> None: ...
+
+    def end_episode(self, episode: str, step: int) -> None: ...
+
+    def flush(self) -> None:
+        """Make what was logged readable; a DogError if it cannot be written."""
+
+
+def in_force_energies(plan: Plan, e: int) -> dict[str, float]:
+    """Episode e's chosen plan's energies: the weighted total and each term."""
+    c = int(plan.chosen[e])
+    return {"total": float(plan.energy[e, c])} | {k: float(v[e, c]) for k, v in plan.terms.items()}
+
+
 class Agent:
-    """Plans with a guided diffusion planner and acts with an executor, for E episodes at once."""
+    """Plans with a guided diffusion planner and acts with an executor, for E episodes at once.
+
+    Thread-safe for one planning thread beside one acting thread (a playground tab)."""
 
     def __init__(
         self,
         planner: DiffusionPlanner,
         executor,
-        env: PointMazeEnv | None,
         goal: Goal,
         settings: SamplerSettings,
         config: AgentConfig = AgentConfig(),
     ) -> None:
-        self.planner, self.executor, self.env = planner, executor, env
+        self.planner, self.executor = planner, executor
         self.goal, self.settings, self.config = goal, settings, config
         if any(d >= planner.state_dim for d in config.held_dims):
             raise DogError(f"held_dims {config.held_dims} name dims past the planner's {planner.state_dim}")
-        self._goal_changed = True
+        self.pairs = position_velocity_pairs(planner)
+        self._lock = threading.Lock()
+        self._goal_version = 0
+        self._planned_version = -1
+        self.last_plan: Plan | None = None
+        self._followed: tuple[np.ndarray, int] | None = None  # chosen plans [E, H, D], env step planned at
 
+    # -- the steps ---------------------------------------------------------------------------
     def set_goal(self, goal: Goal) -> None:
-        """Accept a new goal; the next step replans with it."""
-        self.goal = goal
-        self._goal_changed = True
+        """Accept a new goal; the next replan is due at once and starts cold."""
+        with self._lock:
+            self.goal = goal
+            self._goal_version += 1
 
+    @property
+    def goal_version(self) -> int:
+        """Counts `set_goal` calls: a plan made for an older version is followed, but replans soon."""
+        return self._goal_version
+
+    @property
+    def following(self) -> bool:
+        return self._followed is not None
+
+    def replan_due(self, t: int) -> bool:
+        """Whether env step t needs a new plan: none yet, a new goal, or `replan_every` steps since."""
+        with self._lock:
+            if self._followed is None or self._planned_version != self._goal_version:
+                return True
+            return t - self._followed[1] >= self.config.replan_every
+
+    def plan(
+        self,
+        states: np.ndarray,
+        t: int,
+        history: np.ndarray | None = None,
+        seed: int | None = 0,
+        warm: bool | None = None,
+    ) -> Plan:
+        """One guided sample from every episode's state [E, D] at env step t (not yet followed).
+        Warm-started from the last plans when `warm` (default: the config's) and the goal and the
+        sample count have not changed since them."""
+        with self._lock:
+            goal, settings, version, last = self.goal, self.settings, self._goal_version, self.last_plan
+            planned_at = self._followed[1] if self._followed is not None else None
+            same = self._planned_version == version
+        warm = self.config.warm_start if warm is None else warm
+        init = None
+        if warm and same and last is not None and planned_at is not None:
+            if last.plans.shape[:2] == (len(states), settings.samples):
+                init = warm_start_plans(last.plans, t - planned_at, self.planner.stride, states, *self.pairs)
+        hist = torch.from_numpy(np.nan_to_num(history)) if goal.needs_history and history is not None else None
+        plan = sample_plans(self.planner, goal, states, settings, seed=seed, history=hist, init=init)
+        plan.goal_version = version
+        return plan
+
+    def follow(self, plan: Plan, t: int) -> None:
+        """From env step t on, head along each episode's chosen plan (velocities blended with the path's)."""
+        chosen = with_path_velocities(plan.best(), *self.pairs, self.config.path_velocity)
+        with self._lock:
+            self.last_plan, self._followed = plan, (chosen, t)
+            self._planned_version = plan.goal_version if plan.goal_version >= 0 else self._goal_version
+
+    def act(self, states: np.ndarray, t: int) -> np.ndarray:
+        """Every episode's action [E, A] at env step t towards its due waypoint."""
+        with self._lock:
+            if self._followed is None:
+                raise DogError("no plan to follow yet: plan and follow one first")
+            chosen, planned_at = self._followed
+        due = due_plan_step(t - planned_at, self.planner.stride, self.planner.horizon, self.config.lookahead)
+        waypoint = held_waypoints(chosen[:, due], states, self.config.held_dims)
+        act = self.executor.act(torch.from_numpy(states), torch.from_numpy(waypoint.astype(np.float32)))
+        return act.numpy().astype(np.float64)
+
+    # -- the headless loop -------------------------------------------------------------------
     def run(
         self,
-        starts: np.ndarray | EpisodeBatch,
+        batch: EpisodeBatch,
         seed: int = 0,
         done_fn: Callable[[np.ndarray], np.ndarray] | None = None,
         keep_plans: bool = False,
-        recorder: RerunRecorder | None = None,
+        observer: RolloutObserver | None = None,
         episode_names: list[str] | None = None,
     ) -> Rollout:
-        """Run episodes until `done_fn(states [E, D]) -> bool [E]`, the world ends them (a fall),
-        or max_steps. `starts`: maze starts [E, 2 or 4] in the agent's env, or any `EpisodeBatch`.
+        """Run every episode of `batch` until `done_fn(states [E, D]) -> bool [E]`, the world ends
+        it (a fall), or max_steps.
 
-        With a `recorder`, every env step and replan of episode e is logged under
+        With an `observer` (a recorder), every env step and replan of episode e is logged under
         `episode_names[e]` (default `episode_000`...), and the file is flushed at the end.
         """
-        world = starts if hasattr(starts, "observe") else MazeEpisodes(self.env, starts)
-        n_ep, cfg = world.n, self.config
+        n_ep, cfg = batch.n, self.config
         dim = self.planner.state_dim
         states = np.full((n_ep, cfg.max_steps + 1, dim), np.nan, dtype=np.float32)
-        actions = np.full((n_ep, cfg.max_steps, world.action_dim), np.nan, dtype=np.float32)
+        actions = np.full((n_ep, cfg.max_steps, batch.action_dim), np.nan, dtype=np.float32)
         alive = np.ones(n_ep, dtype=bool)
         done_step = np.full(n_ep, cfg.max_steps)
         contact = np.zeros(n_ep, dtype=bool)
@@ -175,14 +286,12 @@ class Agent:
         rollout.rewards = np.zeros((n_ep, cfg.max_steps), dtype=np.float64)
         rollout.terminated = np.zeros(n_ep, dtype=bool)
 
-        states[:, 0] = world.observe()
-        plan_start, chosen, last_plan = 0, None, None
-        pairs = position_velocity_pairs(self.planner)
+        states[:, 0] = batch.observe()
         names = episode_names or [f"episode_{e:03d}" for e in range(n_ep)]
         if len(names) != n_ep:
-            world.close()
+            batch.close()
             raise DogError(f"{len(names)} episode names for {n_ep} episodes")
-        log = recorder if recorder is not None and recorder.active else None
+        log = observer if observer is not None and observer.active else None
         in_force: list[dict[str, float]] = [{} for _ in range(n_ep)]
         if log is not None:
             for e in range(n_ep):
@@ -190,7 +299,7 @@ class Agent:
                 log.log_step(names[e], 0, states[e, 0], None)
         try:
             for t in range(cfg.max_steps):
-                now = world.observe()
+                now = batch.observe()
                 if done_fn is not None:
                     finished = alive & done_fn(now)
                     done_step[finished] = t
@@ -200,36 +309,24 @@ class Agent:
                             log.log_event(names[e], t, f"goal reached after {t} env steps")
                 if not alive.any():
                     break
-                if chosen is None or self._goal_changed or t - plan_start >= cfg.replan_every:
-                    history = None
-                    if self.goal.needs_history:
-                        history = torch.from_numpy(np.nan_to_num(states[:, : t + 1]))
-                    init = None
-                    if cfg.warm_start and last_plan is not None and not self._goal_changed:
-                        init = warm_start_plans(last_plan.plans, t - plan_start, self.planner.stride, now, *pairs)
-                    plan = sample_plans(
-                        self.planner, self.goal, now, self.settings, seed=seed + t, history=history, init=init
-                    )
-                    last_plan = plan
+                if self.replan_due(t):
+                    new_goal = self._planned_version != self._goal_version
+                    plan = self.plan(now, t, history=states[:, : t + 1], seed=seed + t)
                     rollout.plan_seconds.append(plan.seconds)
                     if keep_plans:
                         rollout.plans.append(plan)
                     if log is not None:
-                        self._log_replan(log, names, alive, t, plan, in_force)
-                    chosen = with_path_velocities(plan.best(), *pairs, cfg.path_velocity)
-                    plan_start, self._goal_changed = t, False
-                due = due_plan_step(t - plan_start, self.planner.stride, self.planner.horizon, cfg.lookahead)
-                waypoint = held_waypoints(chosen[:, due], now, cfg.held_dims)
-                act = self.executor.act(torch.from_numpy(now), torch.from_numpy(waypoint.astype(np.float32)))
-                act = act.numpy().astype(np.float64)
+                        self._log_replan(log, names, alive, t, plan, in_force, new_goal)
+                    self.follow(plan, t)
+                act = self.act(now, t)
                 for e in np.nonzero(alive)[0]:
-                    reward, terminated = world.step(e, act[e])
+                    reward, terminated = batch.step(e, act[e])
                     rollout.rewards[e, t] = reward
-                    contact[e] |= world.touched_obstacle(e)
+                    contact[e] |= batch.touched_obstacle(e)
                     if terminated:
                         rollout.terminated[e] = True
                         done_step[e] = t + 1
-                after = world.observe()
+                after = batch.observe()
                 actions[alive, t] = act[alive]
                 states[alive, t + 1] = after[alive]
                 if log is not None:
@@ -237,22 +334,22 @@ class Agent:
                         log.log_step(names[e], t + 1, states[e, t + 1], act[e], in_force[e])
                 alive &= ~rollout.terminated
         finally:
-            world.close()
+            batch.close()
             if log is not None:
                 for e in range(n_ep):
                     log.end_episode(names[e], int(np.isfinite(states[e, :, 0]).sum()) - 1)
                 try:
                     log.flush()
-                except RecordingError as err:
+                except DogError as err:
                     rollout.recording_error = str(err)
         return rollout
 
-    def _log_replan(self, log: RerunRecorder, names, alive, t: int, plan: Plan, in_force: list) -> None:
+    def _log_replan(self, log: RolloutObserver, names, alive, t: int, plan: Plan, in_force: list, new_goal: bool):
         """Log episode e's plans, and remember the chosen plan's energies for its step logs."""
         spec, settings = self.goal.to_spec(), self.settings.describe()
         for e in np.nonzero(alive)[0]:
-            c = int(plan.chosen[e])
-            if self._goal_changed:
+            if new_goal:
                 log.log_event(names[e], t, f"goal: {spec or '(none)'}")
+            c = int(plan.chosen[e])
             log.log_replan(names[e], t, plan.plans[e], plan.energy[e], c, spec, settings, plan.seconds * 1000)
-            in_force[e] = {"total": float(plan.energy[e, c])} | {k: float(v[e, c]) for k, v in plan.terms.items()}
+            in_force[e] = in_force_energies(plan, e)

@@ -84,6 +84,8 @@ class Plan:
     chosen: np.ndarray  # [E] index of the lowest-energy valid plan
     seconds: float
     dims: tuple[str, ...] = field(default=())
+    goal_version: int = -1
+    """Which of an `Agent`'s goals it was made for (`Agent.goal_version`); -1 outside an agent."""
 
     def best(self) -> np.ndarray:
         """The chosen plan of each start, [E, H, D]."""

@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import torch
 
-from dog_core.envs.point_maze import PointMazeEnv
+from dog_core.worlds.maze.env import PointMazeEnv
 
 
 def track_waypoints(env: PointMazeEnv, waypoints: np.ndarray, stride: int, executor) -> np.ndarray:

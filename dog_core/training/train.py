@@ -22,8 +22,8 @@ from dog_core.models.executor import ExecutorConfig, MLPExecutor
 from dog_core.models.kinematics import KinematicConfig
 from dog_core.models.normalizer import LimitsNormalizer
 from dog_core.models.unet import TemporalUnet, UnetConfig
-from dog_core.scenes import Scene
 from dog_core.training.loop import LoopConfig, LoopResult, train_loop
+from dog_core.worlds.base import Scene
 
 
 @dataclass(frozen=True)

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from dog_core.envs.layouts import MazeLayout
 from dog_core.shapes import Box, Circle, Shape
+from dog_core.worlds.maze.layouts import MazeLayout
 
 PARTICLE_RADIUS = 0.1
 WALL_HALF_HEIGHT = 0.2

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dog_core.envs.layouts import MazeLayout
+from dog_core.worlds.maze.layouts import MazeLayout
 
 P_GAIN = 10.0
 D_GAIN = -1.0

@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from dog_core.envs.hopper import hopper_step, is_default_hopper_v5
 from dog_core.errors import DogError
+from dog_core.worlds.hopper.env import hopper_step, is_default_hopper_v5
 
 POLICY_FORMAT = "dog-linear-policy-v1"
 

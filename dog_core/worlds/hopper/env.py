@@ -10,6 +10,15 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+STATE_DIMS = ("z", "pitch", "thigh", "leg", "foot", "vx", "vz", "vpitch", "vthigh", "vleg", "vfoot")
+"""Hopper-v5's observation: torso height and pitch, the three joint angles, then the torso's forward,
+vertical and pitch velocities and the joints' velocities (velocities clipped to +-10 by the env)."""
+ACTION_DIMS = ("thigh", "leg", "foot")
+"""Torques on the thigh, leg and foot joints, each in [-1, 1]."""
+Z, VX = STATE_DIMS.index("z"), STATE_DIMS.index("vx")
+POSE_DIMS = STATE_DIMS.index("vx")
+"""The observation's first POSE_DIMS entries are qpos[1:] (z, pitch and the joints; x is left out)."""
+
 
 def is_default_hopper_v5(u) -> bool:
     """Whether `u` is gymnasium's HopperEnv v5 with the defaults `hopper_step` hard-codes."""

@@ -16,10 +16,10 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from dog_core.envs.layouts import MazeLayout, get_layout
-from dog_core.envs.mjcf import PARTICLE_RADIUS, build_maze_mjcf, obstacle_geom_name
 from dog_core.errors import DogError
 from dog_core.shapes import Shape, parse_shape
+from dog_core.worlds.maze.layouts import MazeLayout, get_layout
+from dog_core.worlds.maze.mjcf import PARTICLE_RADIUS, build_maze_mjcf, obstacle_geom_name
 
 STATE_DIMS = ("x", "y", "vx", "vy")
 ACTION_DIMS = ("fx", "fy")

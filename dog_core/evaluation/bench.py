@@ -1,12 +1,14 @@
 """`python -m dog_core bench`: replan latency and closed-loop success of the paper-faithful sampler
 against the fast ones, measured side by side in one process and one run.
 
-- Latency: one closed-loop episode of the to-destination scenario per configuration, replanning
+- Latency: one closed-loop episode of the world's first bench scenario (the maze's to-destination)
+  per configuration, replanning
   every `replan_every` env steps with `samples` plans of the model's horizon; each replan's wall
   time from request to distribution ready (the `sample_plans` call). Warm-started configurations
   are measured in the same loop, so their replans really start from the last plans.
-- Success: `evaluate_scenario` on to-destination and zero-shot with the evaluation defaults
-  (8 plans per episode, all episodes batched), per configuration.
+- Success: `evaluate_scenario` on the world's bench scenarios that have a success test (the maze's
+  to-destination and zero-shot) with the world's defaults (8 plans per episode, all episodes
+  batched), per configuration.
 - Memory: the peak resident set size while a configuration runs (sampled every 5 ms).
 - Scaling: the fastest configuration's latency for N in {16, 64, 256} and H in {32, 64, 128}.
 """
@@ -23,14 +25,16 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dog_core.envs import get_layout
-from dog_core.envs.point_maze import PointMazeEnv
 from dog_core.evaluation.evaluate import evaluate_scenario
-from dog_core.evaluation.scenarios import BASE_SCALE, PAPER_START, SCENARIOS
 from dog_core.goals import parse_goal
-from dog_core.planning.agent import Agent, AgentConfig
+from dog_core.planning.agent import Agent
 from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
+from dog_core.worlds.base import World
+
+BASE_SCALE = 0.1
+"""A configuration's guidance scale is relative to this: with scale s, each scenario runs at
+s * scenario.scale / BASE_SCALE (the bench's rows, the playground's presets)."""
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,7 @@ def default_configs(samples: int) -> list[BenchConfig]:
             replace(s, method="ddim", steps=10, scale=0.0667, warm_fraction=0.5),
             warm_start=True,
             note="warm-ddim10 with guidance at 2/3 of each scenario's scale (zero-shot 0.2; the fast planner's "
-            "best, README: 'The fast planner')",
+            "best, docs/maze.md: 'The fast planner')",
         ),
         BenchConfig(
             "warm-ddim10-f0.2",
@@ -149,6 +153,7 @@ def _rss_mb() -> float:
 
 
 def replan_latencies(
+    world: World,
     planner: DiffusionPlanner,
     executor,
     config: BenchConfig,
@@ -157,74 +162,71 @@ def replan_latencies(
     recorder=None,
     timing: dict | None = None,
 ) -> list[float]:
-    """Per-replan wall times (ms) of a closed-loop to-destination episode, the first (cold) one dropped
-    for warm configurations so that only warm replans count. `timing` receives the wall time per env step."""
-    layout = get_layout("open")
-    sc = SCENARIOS["to-destination"]
-    goal = parse_goal(sc.goal, planner.state_dims)
-    agent_cfg = AgentConfig(
-        replan_every=replan_every, max_steps=replan_every * (replans + 1), warm_start=config.warm_start
+    """Per-replan wall times (ms) of a closed-loop episode of the world's first bench scenario, the first
+    (cold) one dropped for warm configurations so that only warm replans count. `timing` receives the
+    wall time per env step."""
+    goal = parse_goal(world.scenarios()[world.bench_scenarios[0]].goal, planner.state_dims)
+    agent_cfg = replace(
+        world.agent_defaults(),
+        replan_every=replan_every,
+        max_steps=replan_every * (replans + 1),
+        warm_start=config.warm_start,
     )
-    agent = Agent(planner, executor, PointMazeEnv(layout), goal, config.settings, agent_cfg)
+    agent = Agent(planner, executor, goal, config.settings, agent_cfg)
     t0 = time.perf_counter()
-    rollout = agent.run(np.array([PAPER_START]), seed=0, recorder=recorder)
+    rollout = agent.run(world.episodes(1, 0), seed=0, observer=recorder)
     if timing is not None:
         timing["ms_per_step"] = 1000 * (time.perf_counter() - t0) / agent_cfg.max_steps
     lat = [1000 * s for s in rollout.plan_seconds]
     return lat[1:] if config.warm_start and len(lat) > 1 else lat
 
 
-def full_chain_ms(planner: DiffusionPlanner, reference: BenchConfig, samples: int) -> dict:
+def _bench_goal(world: World, planner: DiffusionPlanner):
+    return parse_goal(world.scenarios()[world.bench_scenarios[0]].goal, planner.state_dims)
+
+
+def full_chain_ms(world: World, planner: DiffusionPlanner, reference: BenchConfig, samples: int) -> dict:
     """One cold replan over every step of the training schedule (the literal full DDPM chain)."""
-    goal = parse_goal(SCENARIOS["to-destination"].goal, planner.state_dims)
     settings = replace(reference.settings, samples=samples, steps=planner.diffusion.n_steps)
-    plan = sample_plans(planner, goal, np.array([PAPER_START]), settings, seed=0)
+    plan = sample_plans(planner, _bench_goal(world, planner), world.start_state(None), settings, seed=0)
     return {"steps": planner.diffusion.n_steps, "ms": plan.seconds * 1000}
 
 
-def recording_overhead(planner: DiffusionPlanner, executor, config: BenchConfig, replans: int) -> dict:
+def recording_overhead(world: World, planner: DiffusionPlanner, executor, config: BenchConfig, replans: int) -> dict:
     """Replan latency and wall time per env step of the same rollout without and with a rerun recorder."""
     import tempfile
 
-    from dog_core.recording import RerunRecorder
-
-    layout = get_layout("open")
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         for label in ("off", "on"):
             rec = None
             if label == "on":
-                rec = RerunRecorder(
-                    Path(tmp) / "bench.rrd",
-                    scene="maze2d-open",
-                    checkpoint=planner.checkpoint_id,
-                    model=PointMazeEnv(layout).model,
-                    bounds=layout.bounds,
-                )
+                rec = world.recorder(Path(tmp) / "bench.rrd", planner.checkpoint_id, "bench")
             timing: dict = {}
-            lat = replan_latencies(planner, executor, config, replans, recorder=rec, timing=timing)
+            lat = replan_latencies(world, planner, executor, config, replans, recorder=rec, timing=timing)
             if rec is not None:
                 rec.close()
             out[label] = {"p50_ms": float(np.percentile(lat, 50)), "ms_per_env_step": timing["ms_per_step"]}
     return out
 
 
-def scaling_table(planner: DiffusionPlanner, config: BenchConfig, repeats: int) -> list[dict]:
+def scaling_table(world: World, planner: DiffusionPlanner, config: BenchConfig, repeats: int) -> list[dict]:
     """Cold-sample latency (ms, median of `repeats`) for N x H around the default 64 x 64."""
-    goal = parse_goal(SCENARIOS["to-destination"].goal, planner.state_dims)
+    goal, start = _bench_goal(world, planner), world.start_state(None)
     rows = []
     for n, h in [(16, 64), (64, 64), (256, 64), (64, 32), (64, 128)]:
         p = dataclasses.replace(planner, horizon=h)
         settings = replace(config.settings, samples=n)
         times = []
         for r in range(repeats):
-            plan = sample_plans(p, goal, np.array([PAPER_START]), settings, seed=r)
+            plan = sample_plans(p, goal, start, settings, seed=r)
             times.append(plan.seconds * 1000)
         rows.append({"samples": n, "horizon": h, "p50_ms": float(np.median(times))})
     return rows
 
 
 def run_bench(
+    world: World,
     planner: DiffusionPlanner,
     executor,
     episodes: int = 100,
@@ -233,7 +235,7 @@ def run_bench(
     replans: int = 30,
     reference_replans: int = 8,
     scaling_repeats: int = 5,
-    max_steps: int = 400,  # as evaluate: zero-shot detours need ~180-250 steps
+    max_steps: int | None = None,
     full_chain: bool = True,
     configs: list[BenchConfig] | None = None,
     progress=print,
@@ -241,25 +243,28 @@ def run_bench(
     """Everything `python -m dog_core bench` prints, as one JSON-able dict.
 
     The reference costs ~10x per replan, so it runs `reference_episodes` / `reference_replans`
-    (its success rate then has a wider error bar: both counts are in the report).
+    (its success rate then has a wider error bar: both counts are in the report). Success is
+    measured on the world's bench scenarios that have a success test, with the world's agent.
     """
     configs = configs or default_configs(samples)
-    layout = get_layout("open")
+    scenarios = world.scenarios()
+    measured = [n for n in world.bench_scenarios if scenarios[n].success is not None]
+    base = world.agent_defaults()
+    base = base if max_steps is None else replace(base, max_steps=max_steps)
     results = []
     for k, cfg in enumerate(configs):
         n_ep, n_replans = (reference_episodes, reference_replans) if k == 0 else (episodes, replans)
         with PeakRss() as mem:
             t0 = time.perf_counter()
-            lat = replan_latencies(planner, executor, cfg, n_replans)
+            lat = replan_latencies(world, planner, executor, cfg, n_replans)
             res = BenchResult(cfg.name, cfg.note, lat, episodes=n_ep)
-            for name in ("to-destination", "zero-shot"):
-                scale = cfg.settings.scale * SCENARIOS[name].scale / BASE_SCALE
-                settings = replace(cfg.settings, samples=8, scale=scale)
-                agent_cfg = AgentConfig(replan_every=12, max_steps=max_steps, warm_start=cfg.warm_start)
+            for name in measured:
+                sc = scenarios[name]
+                scale = cfg.settings.scale * sc.scale / BASE_SCALE
+                settings = replace(cfg.settings, samples=world.sampler_defaults().samples, scale=scale)
+                agent_cfg = replace(base, warm_start=cfg.warm_start)
                 t1 = time.perf_counter()
-                out = evaluate_scenario(
-                    planner, executor, layout, SCENARIOS[name], n_ep, PAPER_START, settings, agent_cfg
-                )
+                out = evaluate_scenario(world, planner, executor, sc, n_ep, settings, agent_cfg)
                 res.success[name] = out.metrics["success_rate"]
                 res.eval_seconds[name] = time.perf_counter() - t1
             res.seconds = time.perf_counter() - t0
@@ -270,14 +275,15 @@ def run_bench(
             + "  ".join(f"{k} {100 * v:.0f}%" for k, v in res.success.items())
         )
     ref_p50 = float(np.percentile(results[0].latencies_ms, 50))
-    full = full_chain_ms(planner, configs[0], samples) if full_chain else None
+    full = full_chain_ms(world, planner, configs[0], samples) if full_chain else None
     summaries = [r.summary(ref_p50) for r in results]
     fastest = _fastest_keeping_quality(summaries)
     quickest = min(summaries, key=lambda s: s["p50_ms"])  # speed tables: the quickest, whatever its quality
     best = next(c for c in configs if c.name == quickest["name"])
-    scaling = scaling_table(planner, best, scaling_repeats)
-    recording = recording_overhead(planner, executor, best, replans)
+    scaling = scaling_table(world, planner, best, scaling_repeats)
+    recording = recording_overhead(world, planner, executor, best, replans)
     return {
+        "scene": world.scene.name,
         "machine": _machine(),
         "threads": torch.get_num_threads(),
         "samples": samples,
@@ -313,22 +319,26 @@ def _machine() -> str:
 
 
 def format_tables(report: dict) -> str:
-    """The README's two markdown tables."""
+    """The bench's markdown tables (docs/benchmarks.md)."""
+    names = list(report["configs"][0]["success"])
     lines = [
-        f"{report['machine']}, {report['threads']} torch threads; {report['samples']} plans x horizon "
-        f"{report['horizon']}; success in closed loop, 8 plans per episode per replan",
+        f"{report.get('scene', '?')}: {report['machine']}, {report['threads']} torch threads; {report['samples']} "
+        f"plans x horizon {report['horizon']}; success in closed loop, 8 plans per episode per replan",
         "",
-        "| configuration | p50 ms | p95 ms | speedup | to-destination | zero-shot | episodes | evaluate 100 to-dest. | "
-        "peak RSS MB | what |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| configuration | p50 ms | p95 ms | speedup | "
+        + "".join(f"{n} | " for n in names)
+        + "episodes | "
+        + (f"evaluate 100 {names[0]} | " if names else "")
+        + "peak RSS MB | what |",
+        "|---|---|---|---|" + "---|" * len(names) + "---|" + ("---|" if names else "") + "---|---|",
     ]
     for s in report["configs"]:
         sc = s["success"]
-        per100 = s["evaluate_seconds"]["to-destination"] * 100 / s["episodes"]
+        rates = "".join(f"{100 * sc[n]:.0f}% | " for n in names)
+        per100 = f"~{s['evaluate_seconds'][names[0]] * 100 / s['episodes']:.0f} s | " if names else ""
         lines.append(
-            f"| {s['name']} | {s['p50_ms']:.0f} | {s['p95_ms']:.0f} | {s['speedup']:.1f}x | "
-            f"{100 * sc['to-destination']:.0f}% | {100 * sc['zero-shot']:.0f}% | {s['episodes']} | ~{per100:.0f} s | "
-            f"{s['peak_rss_mb']:.0f} | {s['note']} |"
+            f"| {s['name']} | {s['p50_ms']:.0f} | {s['p95_ms']:.0f} | {s['speedup']:.1f}x | {rates}"
+            f"{s['episodes']} | {per100}{s['peak_rss_mb']:.0f} | {s['note']} |"
         )
     lines += ["", f"fastest within 3 points of the reference: **{report['fastest_keeping_quality']}**"]
     if report.get("full_chain"):

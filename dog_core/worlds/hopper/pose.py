@@ -11,6 +11,17 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from dog_core.worlds.hopper.env import POSE_DIMS, VX
+
+
+def integrate_x(x0: float | np.ndarray, vx: np.ndarray, dt: float) -> np.ndarray:
+    """Forward positions [..., H] from x0 and the velocities vx [..., H] (trapezoid rule, dt apart):
+    the observation has no x, so plans and recordings integrate it (the env's vx is the torso's own,
+    clipped only beyond 10 m/s)."""
+    vx = np.asarray(vx, np.float64)
+    steps = np.cumsum(0.5 * (vx[..., 1:] + vx[..., :-1]) * dt, axis=-1)
+    return np.asarray(x0, np.float64)[..., None] + np.concatenate([np.zeros((*vx.shape[:-1], 1)), steps], axis=-1)
+
 
 class HopperPoser:
     """Capsule segments of the hopper model for any (x, state) pose."""
@@ -24,10 +35,10 @@ class HopperPoser:
         self.names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in self.geoms]
 
     def segments(self, x: float, state: np.ndarray) -> np.ndarray:
-        """[G, 2, 3] float32: each capsule's end-cap centres for qpos = (x, state[:5])."""
+        """[G, 2, 3] float32: each capsule's end-cap centres for qpos = (x, the state's pose dims)."""
         d = self.data
         d.qpos[0] = x
-        d.qpos[1:6] = state[:5]
+        d.qpos[1 : 1 + POSE_DIMS] = state[:POSE_DIMS]
         mujoco.mj_kinematics(self.model, d)
         pos = d.geom_xpos[self.geoms]
         axis = d.geom_xmat[self.geoms].reshape(-1, 3, 3)[:, :, 2] * self.half_lengths[:, None]
@@ -35,9 +46,8 @@ class HopperPoser:
 
     def plan_segments(self, x0: float, plan: np.ndarray, dt: float, every: int = 4) -> np.ndarray:
         """[P, G, 2, 3]: ghost poses of plan [H, D] (every `every`-th step after the start), with x
-        integrated from the planned vx (dim 5) at `dt` seconds per plan step."""
-        vx = plan[:, 5].astype(np.float64)
-        x = x0 + np.concatenate([[0.0], np.cumsum(0.5 * (vx[1:] + vx[:-1]) * dt)])
+        integrated from the planned vx at `dt` seconds per plan step."""
+        x = integrate_x(x0, plan[:, VX], dt)
         steps = range(every, len(plan), every)
         return (
             np.stack([self.segments(float(x[k]), plan[k]) for k in steps])

@@ -1,7 +1,7 @@
 """The hopper scene's offline datasets, made the way D4RL made its Hopper ones, from a policy trained here.
 
 D4RL trained one behaviour policy and recorded four datasets from it; the official ones cannot be
-downloaded here, so this module does the same with ARS (`dog_core.data.ars`) on Hopper-v5:
+downloaded here, so this module does the same with ARS (`dog_core.worlds.hopper.ars`) on Hopper-v5:
 
 - `expert`: episodes of the best evaluated ARS snapshot.
 - `medium`: episodes of the snapshot (evaluated every 10 updates, before the expert's) whose return
@@ -41,7 +41,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from dog_core.data.ars import (
+from dog_core.errors import DogError
+from dog_core.worlds.hopper.ars import (
     ARSConfig,
     Episode,
     LinearPolicy,
@@ -51,7 +52,7 @@ from dog_core.data.ars import (
     evaluate,
     train,
 )
-from dog_core.errors import DogError
+from dog_core.worlds.hopper.env import VX
 
 ENV_ID = "Hopper-v5"
 LEVELS = ("medium", "medium-replay", "expert", "medium-expert", "speeds")
@@ -61,7 +62,6 @@ SPEEDS_MAX_BIAS = 1.0
 """m/s: the largest bias on the expert's forward-speed reading in `speeds` (1.0: ~0.6 m/s)."""
 SPEEDS_SEGMENT = 200
 """Env steps over which the bias ramps from one drawn value to the next."""
-VX_INDEX = 5
 """Hopper-v5's observation index of the torso's forward velocity."""
 # D4RL's reference returns for Hopper (random, expert), so normalised scores compare with D4RL's
 D4RL_REF_MIN_SCORE = -20.272305
@@ -236,7 +236,7 @@ def record(
     def job(s: int) -> tuple:
         if not speed_biased:
             return (w, b, s, action_noise)
-        return (w, b, s, action_noise, np.outer(speed_bias(s, t_max), w[:, VX_INDEX]))  # W (obs + delta e_vx)
+        return (w, b, s, action_noise, np.outer(speed_bias(s, t_max), w[:, VX]))  # W (obs + delta e_vx)
 
     bar = tqdm(total=steps, desc=desc, unit="step", unit_scale=True, disable=not progress)
     try:
@@ -294,7 +294,7 @@ def write_episodes(dataset_id: str, episodes: list[Episode], description: str, a
     Hopper-v5; on any failure or Ctrl-C, remove what was written."""
     from minari.data_collector import EpisodeBuffer
 
-    from dog_core.data.generate import check_dataset_id_free, create_dataset_or_nothing
+    from dog_core.data.minari_writer import check_dataset_id_free, create_dataset_or_nothing
 
     check_dataset_id_free(dataset_id)
     if not episodes:
@@ -317,7 +317,7 @@ def write_episodes(dataset_id: str, episodes: list[Episode], description: str, a
         env=ENV_ID,
         eval_env=ENV_ID,
         algorithm_name=algorithm_name,
-        code_permalink="dog_core/data/hopper.py",
+        code_permalink="dog_core/worlds/hopper/datasets.py",
         description=description,
         ref_min_score=D4RL_REF_MIN_SCORE,
         ref_max_score=D4RL_REF_MAX_SCORE,
@@ -383,7 +383,7 @@ def generate(
     on_written: Callable[[DatasetReport], None] | None = None,
 ) -> list[DatasetReport]:
     """Record and write the datasets `config.levels` asks for; checks every id is free first."""
-    from dog_core.data.generate import check_dataset_id_free
+    from dog_core.data.minari_writer import check_dataset_id_free
 
     for level in config.levels:
         check_dataset_id_free(config.dataset_id_for(level))

@@ -1,0 +1,57 @@
+"""`bench`: replan latency and closed-loop success of the paper-faithful sampler against the fast ones."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dog_core.commands.common import SceneFlags, load_models
+from dog_core.errors import DogError
+from dog_core.worlds.registry import get_world
+
+
+@dataclass
+class Bench(SceneFlags):
+    """Replan latency and success: the paper-faithful sampler vs the fast ones."""
+
+    checkpoint: str | None = None
+    episodes: int = 100
+    """closed-loop episodes per fast configuration"""
+    reference_episodes: int = 20
+    """episodes for the (slow) reference"""
+    replans: int = 30
+    """replans timed per configuration"""
+    threads: int = 0
+    """torch threads (default: torch's)"""
+    json: str | None = None
+    tiny: bool = False
+    """a seconds-long smoke run (the test suite's)"""
+
+
+TINY = dict(
+    episodes=2, reference_episodes=2, samples=4, replans=2, reference_replans=2, scaling_repeats=1, max_steps=24
+)
+
+
+def run(args: Bench) -> int:
+    from dog_core.evaluation.bench import format_tables, run_bench, write_json
+
+    world = get_world(args.scene)
+    _, planner, executor = load_models(args.checkpoint, world.scene)
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    sizes = (
+        TINY
+        if args.tiny
+        else dict(episodes=args.episodes, reference_episodes=args.reference_episodes, replans=args.replans)
+    )
+    report = run_bench(world, planner, executor, **sizes, progress=lambda line: print(line, flush=True))
+    print()
+    print(format_tables(report))
+    if args.json:
+        try:
+            write_json(report, args.json)
+        except OSError as e:
+            raise DogError(f"cannot write {args.json}: {e}") from None
+    return 0

@@ -1,0 +1,121 @@
+"""What the commands share: the flags every world's closed loop takes, and how they become the
+typed configs (`SamplerSettings`, `AgentConfig`) on top of the world's defaults.
+
+A flag left out (None) means "the world's default" (`World.sampler_defaults`,
+`World.agent_defaults`), so each default is written once: in the config's dataclass, or in the
+world where it differs.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+from dog_core.errors import DogError
+from dog_core.worlds.registry import DEFAULT_SCENE, SCENES
+
+SceneName = Annotated[str, tyro.conf.arg(help=f"scene name: {', '.join(SCENES)}")]
+
+
+@dataclass
+class SceneFlags:
+    scene: SceneName = DEFAULT_SCENE
+
+
+@dataclass
+class SamplerFlags:
+    """Sampler flags (`SamplerSettings`); None: the world's default."""
+
+    samples: int | None = None
+    """plans per episode per replan (default: the world's, 8)"""
+    sample_method: Literal["ddpm", "ddim"] | None = None
+    """reverse process (default: the world's, ddim)"""
+    steps: int | None = None
+    """reverse steps, evenly spaced (default: the world's, 10)"""
+    grad_norm: Literal["raw", "unit", "clip"] | None = None
+    """guidance gradient normalisation (default: unit)"""
+    warm_fraction: float | None = None
+    """share of the schedule a warm start re-noises to (default 0.5)"""
+
+    def sampler(self, base):
+        """`base` (a `SamplerSettings`) with the flags given."""
+        given = {
+            "samples": self.samples,
+            "method": self.sample_method,
+            "steps": self.steps,
+            "grad_norm": self.grad_norm,
+            "warm_fraction": self.warm_fraction,
+        }
+        if self.warm_fraction is not None and not 0.0 < self.warm_fraction <= 1.0:
+            raise DogError(f"--warm-fraction must be in (0, 1], got {self.warm_fraction}")
+        return replace(base, **{k: v for k, v in given.items() if v is not None})
+
+
+@dataclass
+class AgentFlags:
+    """Closed-loop flags (`AgentConfig`); None: each scenario's own, else the world's default."""
+
+    max_steps: int | None = None
+    """env steps per episode (default: the world's; maze 400, hopper 1000)"""
+    replan_every: int | None = None
+    """env steps between replans (default: each scenario's own, else the world's; maze 12, hopper 4)"""
+    held_dims: str | None = None
+    """state dims handed to the executor at the state's own value, a comma list or none (default:
+    each scenario's own; the hopper's faster holds vx)"""
+    path_velocity: float | None = None
+    """share of each waypoint's velocity implied by the plan's positions, 0..1 (default: the world's)"""
+    warm_start: bool | None = None
+    """replan from the last plans shifted and re-noised (--warm-start / --no-warm-start; default:
+    each scenario's own, else the world's: on in the mazes, off for the hopper)"""
+    lookahead: int | None = None
+    """plan steps past the one due that each waypoint is taken from (default: each scenario's own,
+    else the world's; maze 0, hopper 3)"""
+
+    def agent(self, base, dims: tuple[str, ...]):
+        """`base` (an `AgentConfig`) with the flags given, and the names of the fields they set."""
+        given = {f.name: getattr(self, f.name) for f in fields(AgentFlags) if getattr(self, f.name) is not None}
+        if "held_dims" in given:
+            given["held_dims"] = held_dims(given["held_dims"], dims)
+        return replace(base, **given), set(given)
+
+
+def held_dims(text: str, dims: tuple[str, ...]) -> tuple[int, ...]:
+    """`--held-dims`: a comma list of the scene's state dim names, or `none`."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if names == ["none"]:
+        return ()
+    bad = [n for n in names if n not in dims]
+    if bad or not names:
+        raise DogError(f"--held-dims: unknown dim {', '.join(bad) or text!r}; dims: {', '.join(dims)} or none")
+    return tuple(dims.index(n) for n in names)
+
+
+def checkpoint_dir(checkpoint: str | None, scene) -> tuple[Path, str]:
+    """The checkpoint dir (--checkpoint or the scene's shipped one) and the command that makes it."""
+    from dog_core.planning.planner import TRAIN_HINT
+
+    directory = Path(checkpoint) if checkpoint else scene.checkpoint_dir
+    return directory, TRAIN_HINT.format(scene=scene.name, dataset=scene.default_dataset_id, out=directory)
+
+
+def load_models(checkpoint: str | None, scene):
+    """(directory, planner, executor) from --checkpoint or the scene's shipped model."""
+    from dog_core.models.executor import load_executor
+    from dog_core.planning.planner import DiffusionPlanner
+
+    directory, hint = checkpoint_dir(checkpoint, scene)
+    return directory, DiffusionPlanner.load(directory, hint=hint), load_executor(directory, hint=hint)
+
+
+def write_json(path: str | None, report: dict) -> None:
+    if not path:
+        return
+    try:
+        with open(path, "w") as f:
+            json.dump(report, f, indent=2)
+    except OSError as e:
+        raise DogError(f"cannot write {path}: {e.strerror}") from None

@@ -1,0 +1,129 @@
+"""`evaluate`: a world's named scenarios (or a goal typed on the command line) as closed-loop
+episodes in MuJoCo, as a table, JSON, the executed states, a figure and a recording."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, replace
+from typing import Annotated, Literal
+
+import numpy as np
+import tyro
+
+from dog_core.commands.common import AgentFlags, SamplerFlags, SceneFlags, load_models, write_json
+from dog_core.errors import DogError
+from dog_core.worlds.base import Scenario, pick_scenarios
+from dog_core.worlds.registry import get_world, worlds
+
+
+def _scenario_help() -> str:
+    families = {w.scene.family: w for w in worlds().values()}
+    return "a scenario name or all; " + "; ".join(f"{f}: {', '.join(w.scenarios())}" for f, w in families.items())
+
+
+@dataclass
+class Evaluate(SceneFlags, SamplerFlags, AgentFlags):
+    """Run a world's scenarios (or --goal) as closed-loop episodes."""
+
+    scenario: Annotated[str, tyro.conf.arg(help=_scenario_help())] = "all"
+    episodes: int = 100
+    start: tuple[float, float] | None = None
+    """start position X Y (mazes; default: the world's start)"""
+    goal: str | None = None
+    """a custom goal spec (runs one 'custom' scenario)"""
+    obstacle: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
+    """a solid obstacle spec (repeatable)"""
+    seed: int = 0
+    method: Annotated[tuple[Literal["guided", "rank", "pd", "all"], ...], tyro.conf.UseAppendAction] = ()
+    """guided (default), rank (unguided best-of-N), pd (the world's hand-written controller); repeatable"""
+    scale: float | None = None
+    """guidance scale for every scenario (default: each its own)"""
+    checkpoint: str | None = None
+    json: str | None = None
+    """write the metrics of every scenario here"""
+    trajectories: str | None = None
+    """write the executed states (with their dims) here (.npz)"""
+    plot: str | None = None
+    """draw the world's figure of the scenarios here (.png)"""
+    record: str | None = None
+    """log every episode to this rerun recording (.rrd)"""
+
+
+def run(args: Evaluate) -> int:
+    from dog_core.evaluation.evaluate import METHODS, evaluate_scenario, scenario_agent_config
+
+    world = get_world(args.scene)
+    scene = world.scene
+    if args.goal is not None or args.obstacle:
+        default_scale = world.sampler_defaults().scale
+        scenarios = [Scenario("custom", args.goal or "", tuple(args.obstacle), default_scale, "a custom goal")]
+    else:
+        scenarios = pick_scenarios(world.scenarios(), args.scenario)
+    methods = list(METHODS) if "all" in args.method else list(dict.fromkeys(args.method or ("guided",)))
+    if "pd" in methods and world.pd_controller() is None:
+        raise DogError(f"--method pd: scene {scene.name!r} has no hand-written controller to compare with")
+    if args.start is not None:
+        world.start_state(args.start)  # refused where the world has no --start
+    for sc in scenarios:  # check every goal before running anything
+        world.check_goal(sc.goal, sc.obstacles)
+    settings = args.sampler(world.sampler_defaults())  # the scale is each scenario's own unless --scale
+    base, fixed = args.agent(world.agent_defaults(), scene.state_dims)
+    directory, planner, executor = load_models(args.checkpoint, scene)
+    recorder = None
+    if args.record:
+        recorder = world.recorder(args.record, planner.checkpoint_id, f"evaluate {scene.name}", trail_every=10)
+        print(f"recording every episode to {args.record}")
+    results, report = [], {}
+    try:
+        for sc in scenarios:
+            for method in methods:
+                scaled = replace(settings, scale=sc.scale if args.scale is None else args.scale)
+                cfg = scenario_agent_config(sc, base, scene.state_dims, fixed)
+                t0 = time.perf_counter()
+                res = evaluate_scenario(
+                    world, planner, executor, sc, args.episodes, scaled, cfg, args.start, method, args.seed, recorder
+                )
+                m = res.metrics
+                m["seconds"] = time.perf_counter() - t0
+                print(
+                    f"{sc.name:15s} {method:7s} {world.summary_line(m)}  plan p50 {m['plan_latency_ms_p50']:.0f} ms  "
+                    f"({m['seconds']:.0f} s)",
+                    flush=True,
+                )
+                if res.rollout.recording_error:
+                    print(
+                        f"warning: {res.rollout.recording_error}; evaluation goes on without recording", file=sys.stderr
+                    )
+                results.append(res)
+                report.setdefault(sc.name, {})[method] = m
+    finally:
+        if recorder is not None:
+            recorder.close()
+            print(f"recording: {recorder.failed or recorder.path}", file=sys.stderr if recorder.failed else sys.stdout)
+    write_json(
+        args.json,
+        {
+            "scene": scene.name,
+            "checkpoint": str(directory),
+            "settings": settings.__dict__,  # each scenario's "guidance_scale" is in its metrics
+            "agent": base.__dict__,  # each scenario's own agent settings are in its metrics
+            "seed": args.seed,
+            "scenarios": report,
+        },
+    )
+    try:
+        if args.trajectories:
+            arrays = {f"{r.scenario.name}/{r.method}/states": r.rollout.states for r in results}
+            np.savez(
+                args.trajectories,
+                dims=np.array(scene.state_dims),
+                obstacles=json.dumps({r.scenario.name: list(r.scenario.obstacles) for r in results}),
+                **arrays,
+            )
+        if args.plot:
+            world.plot([r for r in results if r.method == methods[0]], args.plot)
+    except OSError as e:
+        raise DogError(f"cannot write results: {e}") from None
+    return 0

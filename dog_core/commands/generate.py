@@ -1,0 +1,50 @@
+"""`generate`: write a scene's offline dataset (Minari), with its world's generator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dog_core.commands.common import SceneFlags
+from dog_core.errors import DogError
+from dog_core.worlds.registry import get_world, worlds
+
+
+@dataclass
+class Generate(SceneFlags):
+    """Write a scene's offline dataset (Minari; no goals stored)."""
+
+    steps: int | None = None
+    """env steps (default: mazes 1000000; hopper 200000 per level)"""
+    seed: int = 0
+    """random seed"""
+    dataset_id: str | None = None
+    """Minari dataset id (default: the scene's, e.g. dog/maze2d-open-v0)"""
+    action_noise: float | None = None
+    """action noise std (default: mazes 0.5, hopper 0)"""
+    episode_steps: int | None = None
+    """mazes: the episode length the stream is cut into (default 1000)"""
+    level: str | None = None
+    """hopper: medium, medium-replay, expert, medium-expert, speeds, a comma list, or all (default all)"""
+    policy: str | None = None
+    """hopper: behaviour policy dir to record (default assets/policies/hopper)"""
+    policy_out: str | None = None
+    """hopper: train a new ARS behaviour policy (seeded by --seed) into this dir"""
+    ars_iterations: int | None = None
+    """hopper: ARS updates with --policy-out"""
+    workers: int | None = None
+    """hopper: rollout processes (default: the CPU count, at most 8)"""
+    quiet: bool = False
+    """no progress bar"""
+
+
+def run(args: Generate) -> int:
+    world = get_world(args.scene)
+    if args.dataset_id is not None:
+        for other in worlds().values():
+            command = other.generate_command(args.dataset_id)
+            if command is not None and other.scene.family != world.scene.family:
+                raise DogError(
+                    f"{args.dataset_id!r} is {other.scene.name}'s data, not {world.scene.name}'s: `{command}`"
+                )
+    world.generate(args, progress=not args.quiet)
+    return 0

@@ -1,0 +1,84 @@
+"""`train`: a scene's planner and executor (or the behaviour-cloning baseline) from its dataset."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Literal
+
+from dog_core.commands.common import SceneFlags
+from dog_core.errors import DogError
+from dog_core.worlds.registry import get_scene, load_dataset
+
+
+@dataclass
+class Train(SceneFlags):
+    """Train a scene's planner and executor."""
+
+    out: str = ""
+    """checkpoint directory (required; resumes if it holds a run)"""
+    dataset_id: str | None = None
+    """Minari dataset id, or ids joined by commas for their union (default: the scene's)"""
+    horizon: int | None = None
+    """plan steps (default: the scene's)"""
+    stride: int | None = None
+    """env steps per plan step (default: the scene's)"""
+    dim: int | None = None
+    """planner U-Net channels at its first level (default 16)"""
+    dim_mults: tuple[int, ...] | None = None
+    """planner U-Net level widths (default 1 2 4)"""
+    activation: Literal["mish", "silu"] | None = None
+    """planner U-Net activation (default mish)"""
+    planner_only: bool = False
+    executor_only: bool = False
+    baseline: bool = False
+    """train only the behaviour-cloning baseline (bc.*; --executor-steps sets its steps)"""
+    planner_steps: int | None = None
+    """override the planner's training steps"""
+    executor_steps: int | None = None
+    """override the executor's training steps"""
+    seed: int | None = None
+    threads: int | None = None
+    """torch threads"""
+    quiet: bool = False
+
+
+def run(args: Train) -> int:
+    from dog_core.data.loader import union_of
+    from dog_core.training.train import BCTrainConfig, scene_defaults, train_bc, train_executor, train_planner
+
+    if not args.out:
+        raise DogError("train needs --out DIR (the checkpoint directory)")
+    if args.planner_only + args.executor_only + args.baseline > 1:
+        raise DogError("--planner-only, --executor-only and --baseline exclude each other")
+    scene = get_scene(args.scene)
+    dataset_id = args.dataset_id or scene.default_dataset_id
+    common = {k: v for k, v in (("seed", args.seed), ("threads", args.threads)) if v is not None}
+    planner_cfg, executor_cfg = scene_defaults(scene)
+    p_loop = {**common, **({"steps": args.planner_steps} if args.planner_steps is not None else {})}
+    e_loop = {**common, **({"steps": args.executor_steps} if args.executor_steps is not None else {})}
+    shape = {k: v for k, v in (("horizon", args.horizon), ("stride", args.stride)) if v is not None}
+    net = {
+        k: v
+        for k, v in (("dim", args.dim), ("dim_mults", args.dim_mults), ("activation", args.activation))
+        if v is not None
+    }
+    planner_cfg = replace(
+        planner_cfg, loop=replace(planner_cfg.loop, **p_loop), unet=replace(planner_cfg.unet, **net), **shape
+    )
+    executor_cfg = replace(executor_cfg, loop=replace(executor_cfg.loop, **e_loop))
+    dataset = union_of([load_dataset(i.strip()) for i in dataset_id.split(",") if i.strip()])
+    print(f"dataset {dataset.dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}")
+    jobs = [("planner", train_planner, planner_cfg), ("executor", train_executor, executor_cfg)]
+    if args.baseline:
+        bc_cfg = BCTrainConfig()
+        jobs = [("bc", train_bc, replace(bc_cfg, loop=replace(bc_cfg.loop, **e_loop)))]
+    for name, train, cfg in jobs:
+        if (name == "planner" and args.executor_only) or (name == "executor" and args.planner_only):
+            continue
+        r = train(scene, dataset, cfg, args.out, progress=not args.quiet)
+        tail = r.losses[-100:]
+        print(
+            f"{name}: {r.steps} steps (resumed from {r.resumed_from}), {r.seconds:.0f} s, "
+            f"final loss {sum(tail) / max(len(tail), 1):.4f}"
+        )
+    return 0

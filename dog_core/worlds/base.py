@@ -1,0 +1,191 @@
+"""What a world is: a `Scene` (the data every layer may read) and the `World` protocol a world's
+folder implements (everything that differs between worlds).
+
+The generic layers (models, goals, planning, data, recording, training) read only a `Scene`'s
+fields; the commands and the playground reach a world through `dog_core.worlds.registry`, never
+by branching on its name. A world folder (`dog_core/worlds/<family>/`) exposes one `World` per
+scene it serves and registers them in the registry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+
+from dog_core.errors import DogError
+
+if TYPE_CHECKING:
+    import gymnasium as gym
+
+    from dog_core.planning.agent import AgentConfig, Rollout
+    from dog_core.planning.episodes import EpisodeBatch
+    from dog_core.planning.guided import SamplerSettings
+    from dog_core.recording import RerunRecorder
+
+ASSETS = Path(__file__).resolve().parent.parent.parent / "assets"
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One scene's data: its env, named state layout, plan shape and where its model lives."""
+
+    name: str
+    family: str
+    """The world folder that serves it (`maze`, `hopper`)."""
+    env_id: str
+    state_dims: tuple[str, ...]
+    action_dims: tuple[str, ...]
+    max_episode_steps: int
+    default_dataset_id: str
+    dt: float = 0.01
+    """Seconds per env step (MuJoCo timestep x frame skip)."""
+    plan_horizon: int = 64
+    """The planner's default H for this scene (states per plan)."""
+    plan_stride: int = 2
+    """The planner's default k (env steps per plan step)."""
+    executor_max_delta: int = 2
+    """The executor's default T_a."""
+    kinematic_positions: tuple[str, ...] | None = None
+    """Position dims whose (q, vq) pair feeds the planner's kinematic residuals; None: every pair."""
+    predict: str = "v"
+    """What the planner's network predicts ('v', 'x0', 'epsilon'; see DiffusionConfig)."""
+    diffusion_steps: int = 1000
+    """N, the planner's noise schedule length."""
+    train_steps: tuple[int, int] = (12_000, 20_000)
+    """Default training steps of (planner, executor), sized for the time budget on 2 CPU cores."""
+    fast_checkpoint: str | None = None
+    """A shipped checkpoint (under assets/checkpoints) with a planner made for interactive replanning,
+    which the playground loads instead of the default; None: the playground uses the default too."""
+
+    @property
+    def state_dim(self) -> int:
+        return len(self.state_dims)
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        """Where the shipped default model for this scene lives."""
+        return ASSETS / "checkpoints" / self.name
+
+    @property
+    def playground_checkpoint_dir(self) -> Path:
+        """The model the playground loads: the fast one where the scene ships one (docs/benchmarks.md)."""
+        return ASSETS / "checkpoints" / self.fast_checkpoint if self.fast_checkpoint else self.checkpoint_dir
+
+    def dim_index(self, name: str) -> int:
+        """Index of a named state dim, with an error listing the valid names."""
+        if name not in self.state_dims:
+            raise DogError(f"scene {self.name!r} has no state dim {name!r}; dims: {', '.join(self.state_dims)}")
+        return self.state_dims.index(name)
+
+    def dim_indices(self, names: tuple[str, ...]) -> tuple[int, ...]:
+        return tuple(self.dim_index(n) for n in names)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named goal, the solid obstacles it is run with, and how it is measured.
+
+    The agent settings in `agent` (replan_every, warm_start, lookahead, held_dims) are the ones the
+    scenario was measured with; the CLI's flags override them for all."""
+
+    name: str
+    goal: str
+    obstacles: tuple[str, ...] = ()
+    scale: float = 0.1
+    """Guidance scale it is measured with unless `--scale` says otherwise."""
+    description: str = ""
+    """One line saying what it asks and what success means, for the tables and the JSON."""
+    success: Callable[[np.ndarray], np.ndarray] | None = field(default=None, compare=False)
+    """Per-episode success from the executed states [E, T+1, D] (NaN-padded), or None where the
+    scenario has no pass/fail test."""
+    stop_on_success: bool = False
+    """End an episode as soon as its success test holds on the current state (arrival)."""
+    target: tuple[float, ...] | None = None
+    """The point whose final distance is reported, where there is one."""
+    agent: dict[str, Any] = field(default_factory=dict, compare=False)
+    """`AgentConfig` fields it is measured with (held dims by name)."""
+
+
+@dataclass(frozen=True)
+class DrawSpec:
+    """What the playground needs to know to draw a world without knowing which one it is."""
+
+    floor_dims: tuple[str, str] | None
+    """The state dims a click on the floor sets (a target), or None where clicks set nothing."""
+    view: str
+    """The playground view (`playground/views/<view>.py`) that draws this world and adds its controls."""
+
+
+class World(Protocol):
+    """Everything that differs between worlds, for one scene."""
+
+    scene: Scene
+    draw: DrawSpec
+    bench_scenarios: tuple[str, ...]
+    """The scenarios `bench` times (the first) and scores (those with a success test)."""
+    reward_table: Any | None
+    """What `rewards` runs for this world (levels, goal, baseline), or None where it has none."""
+
+    def make_env(self, **kwargs) -> gym.Env: ...
+
+    def sampler_defaults(self) -> SamplerSettings:
+        """The sampler `evaluate`, `rewards` and the playground start from."""
+
+    def agent_defaults(self) -> AgentConfig:
+        """The closed loop's settings for this world (replan interval, warm start, episode length...)."""
+
+    def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
+        """The full start state for `--start` (None: the world's default start); one-line error if invalid."""
+
+    def episodes(
+        self, n: int, seed: int, start: tuple[float, ...] | None = None, obstacles: tuple[str, ...] = ()
+    ) -> EpisodeBatch:
+        """n episodes ready to step: from `start` (or the world's own start), with solid `obstacles`."""
+
+    def scenarios(self) -> dict[str, Scenario]:
+        """The named scenarios `evaluate` runs."""
+
+    def check_goal(self, goal_spec: str, obstacles: tuple[str, ...]) -> None:
+        """Refuse, in one line, a goal or obstacle that makes no sense in this world."""
+
+    def metrics(self, scenario: Scenario, rollout: Rollout, batch: EpisodeBatch) -> dict:
+        """The world's measures of a batch of executed episodes (JSON-ready)."""
+
+    def summary_line(self, metrics: dict) -> str:
+        """One line of a results table for `metrics`."""
+
+    def plot(self, results: list, path: str) -> None:
+        """The world's figure of evaluated scenarios (`EvaluationResult`s)."""
+
+    def recorder(
+        self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=()
+    ) -> RerunRecorder:
+        """A recorder of this scene writing to `path` (solid `obstacles`: shapes, logged at the start)."""
+
+    def generate(self, config: Any, progress: bool) -> None:
+        """Write the scene's offline dataset(s) as the `generate` command's config asks, printing
+        what it wrote; a flag the world does not take is refused in one line saying why."""
+
+    def generate_command(self, dataset_id: str) -> str | None:
+        """The command that makes `dataset_id`, if this world makes it."""
+
+    def pd_controller(self) -> Any | None:
+        """A hand-written controller to compare the learned executor with (`--method pd`), or None."""
+
+
+def pick_scenarios(scenarios: dict[str, Scenario], name: str) -> list[Scenario]:
+    """One scenario by name, or all of them for 'all'; a one-line error naming the known ones."""
+    if name == "all":
+        return list(scenarios.values())
+    if name not in scenarios:
+        raise DogError(f"unknown scenario {name!r}; known: all, {', '.join(scenarios)}")
+    return [scenarios[name]]
+
+
+def no_such(world: str, what: str, why: str) -> DogError:
+    """The one-line error for a command or flag that means nothing for a world."""
+    return DogError(f"{what} is not for {world}: {why}")

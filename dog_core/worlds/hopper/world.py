@@ -1,0 +1,186 @@
+"""Gymnasium's Hopper-v5 as a world: the one-legged robot, its ARS-made datasets, its speed and
+height scenarios and the D4RL-style reward table."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from dog_core.errors import DogError
+from dog_core.goals import parse_goal
+from dog_core.planning.agent import AgentConfig, Rollout
+from dog_core.planning.guided import SamplerSettings
+from dog_core.worlds.base import DrawSpec, Scenario, Scene, no_such
+from dog_core.worlds.hopper.env import ACTION_DIMS, STATE_DIMS, VX, Z
+from dog_core.worlds.hopper.episodes import HopperEpisodes
+from dog_core.worlds.hopper.metrics import episode_metrics, plot_hopper, summarize
+from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS
+
+ENV_ID = "Hopper-v5"
+HOPPER = Scene(
+    name="hopper",
+    family="hopper",
+    env_id=ENV_ID,
+    state_dims=STATE_DIMS,
+    action_dims=ACTION_DIMS,
+    max_episode_steps=1000,
+    default_dataset_id="dog/hopper-speeds-v0",
+    dt=0.008,
+    plan_horizon=32,
+    plan_stride=1,
+    executor_max_delta=4,
+    kinematic_positions=("z", "pitch", "thigh", "leg"),
+    predict="x0",
+    diffusion_steps=100,
+    train_steps=(16_000, 10_000),
+)
+"""Locomotion plans look 32 env steps (0.26 s, about one hop) ahead at every env step; the
+executor is inverse dynamics over T_a = 4 steps and is handed the plan state 4 steps ahead
+(lookahead 3, `HopperWorld.agent_defaults`): with T_a = 1 and the next plan state the plans'
+step-to-step jitter swamped a one-step change and every episode fell. The planner predicts x0
+on a 100-step schedule, as Diffuser does for locomotion: a v-predicting model left white noise
+on the velocity channels, which the inverse-dynamics executor could not follow. The foot's pair
+is left out of the kinematic residuals: its velocity often hits the env's +-10 clip, so the
+data break p' - p = mean v dt there (docs/hopper.md)."""
+
+
+class HopperWorld:
+    """Hopper-v5: every episode starts standing (the env's reset, episode e of seed s from reset
+    seed 1000 s + e) and ends when it falls (the env's own health test) or after max_steps."""
+
+    def __init__(self) -> None:
+        from dog_core.worlds.hopper.rewards import RewardTable
+
+        self.scene = HOPPER
+        self.draw = DrawSpec(floor_dims=None, view="hopper")
+        self.reward_table = RewardTable()
+
+    bench_scenarios = ("faster",)
+    """The scenarios `bench` times (the first) and scores (those with a success test)."""
+
+    def make_env(self, **kwargs) -> gym.Env:
+        return gym.make(ENV_ID, **kwargs)
+
+    def sampler_defaults(self) -> SamplerSettings:
+        return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.1)
+
+    def agent_defaults(self) -> AgentConfig:
+        return AgentConfig(replan_every=4, max_steps=1000, warm_start=False, path_velocity=0.0, lookahead=3)
+
+    def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
+        if start is not None:
+            raise no_such(self.scene.name, "--start", "every hopper episode starts standing, from the env's reset")
+        return HopperEpisodes(self.make_env(), [0]).observe()[0].astype(np.float64)
+
+    def episodes(
+        self, n: int, seed: int, start: tuple[float, ...] | None = None, obstacles: tuple[str, ...] = ()
+    ) -> HopperEpisodes:
+        if start is not None:
+            self.start_state(start)
+        if obstacles:
+            raise no_such(self.scene.name, "--obstacle", "the hopper's floor has nothing to place obstacles on")
+        return HopperEpisodes(self.make_env(), [seed * 1000 + e for e in range(n)])
+
+    def scenarios(self) -> dict[str, Scenario]:
+        return HOPPER_SCENARIOS
+
+    def check_goal(self, goal_spec: str, obstacles: tuple[str, ...]) -> None:
+        if obstacles:
+            raise no_such(self.scene.name, "--obstacle", "the hopper's floor has nothing to place obstacles on")
+        parse_goal(goal_spec, self.scene.state_dims)
+
+    def metrics(self, scenario: Scenario, rollout: Rollout, batch: HopperEpisodes) -> dict:
+        per_episode = episode_metrics(rollout, batch.x() - batch.x0, self.scene.dt, Z)
+        return {
+            **summarize(per_episode),
+            "height_step_std": float(np.nanstd(rollout.states[..., Z])),  # over every executed step
+            "vx_step_mean": float(np.nanmean(rollout.states[..., VX])),
+        }
+
+    def summary_line(self, m: dict) -> str:
+        return (
+            f"speed {m['speed_mean']:.2f} +- {m['speed_std']:.2f} m/s  height {m['height_mean']:.3f} "
+            f"+- {m['height_std']:.3f} m  return {m['normalized_return_mean']:.1f}  falls {100 * m['fall_rate']:.0f}%"
+        )
+
+    def plot(self, results: list, path: str) -> None:
+        plot_hopper(results, path)
+
+    def recorder(self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=()):
+        from dog_core.recording import RerunRecorder
+        from dog_core.worlds.hopper.recording import HopperRecordingView
+
+        view = HopperRecordingView(self.make_env().unwrapped.model, self.scene.dt)
+        return RerunRecorder(
+            path,
+            scene=self.scene.name,
+            checkpoint=checkpoint,
+            view=view,
+            dt=self.scene.dt,
+            recording_name=recording_name,
+            obstacles=obstacles,
+        )
+
+    def pd_controller(self) -> None:
+        return None
+
+    def generate_command(self, dataset_id: str) -> str | None:
+        from dog_core.worlds.hopper.datasets import level_of
+
+        level = level_of(dataset_id)
+        return None if level is None else f"python -m dog_core generate --scene hopper --level {level}"
+
+    def generate(self, config, progress: bool) -> None:
+        """Train (--policy-out) or load (--policy) the ARS behaviour policy, then record the levels."""
+        from dog_core.data.minari_writer import check_dataset_id_free
+        from dog_core.worlds.hopper.ars import ARSConfig
+        from dog_core.worlds.hopper.datasets import (
+            DEFAULT_POLICY_DIR,
+            HopperGenerateConfig,
+            load_behaviour,
+            parse_levels,
+            train_behaviour,
+        )
+        from dog_core.worlds.hopper.datasets import generate as generate_levels
+
+        if config.episode_steps is not None:
+            raise no_such(self.scene.name, "--episode-steps", "an episode ends when it falls or after 1000 steps")
+        if config.policy is not None and config.policy_out is not None:
+            raise DogError("give --policy (use a trained policy) or --policy-out (train a new one), not both")
+        workers = config.workers if config.workers is not None else max(1, min(os.cpu_count() or 1, 8))
+        defaults = HopperGenerateConfig()
+        cfg = HopperGenerateConfig(
+            levels=parse_levels(config.level or "all"),
+            steps=defaults.steps if config.steps is None else config.steps,
+            seed=config.seed,
+            action_noise=defaults.action_noise if config.action_noise is None else config.action_noise,
+            workers=workers,
+            dataset_id=config.dataset_id,
+        )
+        for level in cfg.levels:
+            check_dataset_id_free(cfg.dataset_id_for(level))
+        if config.policy_out is not None:
+            ars_kwargs = {} if config.ars_iterations is None else {"iterations": config.ars_iterations}
+            ars = ARSConfig(seed=config.seed, workers=workers, **ars_kwargs)
+            behaviour = train_behaviour(ars, config.policy_out, progress=progress)
+            t = behaviour.training
+            print(
+                f"trained ARS on Hopper-v5 (seed {ars.seed}): {t['env_steps']:,} env steps in {t['wall_s']:.0f} s "
+                f"({t['steps_per_s']:,.0f} steps/s, {workers} workers); wrote {config.policy_out}"
+            )
+        else:
+            behaviour = load_behaviour(config.policy or DEFAULT_POLICY_DIR)
+        for role, meta in (("expert", behaviour.expert_meta), ("medium", behaviour.medium_meta)):
+            ev = meta["evaluation"]
+            print(
+                f"  {role} policy: iteration {meta['iteration']}, return {ev['return_mean']:.0f} +- "
+                f"{ev['return_std']:.0f} over {ev['episodes']} episodes"
+            )
+        generate_levels(cfg, behaviour, progress=progress, on_written=lambda r: print(f"wrote dataset {r.line()}"))
+
+
+def worlds() -> list[HopperWorld]:
+    return [HopperWorld()]

@@ -1,0 +1,93 @@
+"""The maze's measures of executed episodes (path length, endpoints, distance to the target) and the
+paper's maze figure."""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+
+from dog_core.planning.agent import Rollout
+from dog_core.worlds.base import Scenario
+from dog_core.worlds.maze.layouts import MazeLayout
+from dog_core.worlds.maze.scenarios import final_positions
+
+
+def path_lengths(states: np.ndarray) -> np.ndarray:
+    """Executed xy path length per episode (NaN-padded states ignored)."""
+    xy = states[:, :, :2]
+    steps = np.linalg.norm(np.diff(xy, axis=1), axis=-1)
+    return np.nansum(steps, axis=1)
+
+
+def maze_metrics(scenario: Scenario, rollout: Rollout) -> dict:
+    final = final_positions(rollout.states)
+    out = {
+        "start": rollout.states[0, 0, :2].astype(float).tolist(),
+        "path_length_mean": float(path_lengths(rollout.states).mean()),
+        "endpoint_mean": final.mean(axis=0).tolist(),
+        "endpoint_std": final.std(axis=0).tolist(),
+    }
+    if scenario.target is not None:
+        out["final_distance_mean"] = float(np.linalg.norm(final - np.array(scenario.target), axis=1).mean())
+    return out
+
+
+def maze_line(m: dict) -> str:
+    rate = f"{100 * m['success_rate']:.0f}%" if "success_rate" in m else "-"
+    return (
+        f"success {rate:>5s}  path {m['path_length_mean']:.2f}  "
+        f"end {np.round(m['endpoint_mean'], 2).tolist()} +- {np.round(m['endpoint_std'], 2).tolist()}  "
+        f"contact {100 * m['obstacle_contact_rate']:.0f}%"
+    )
+
+
+def plot_results(results: list, layout: MazeLayout, path: str, drawn: int = 10) -> None:
+    """The paper's figure: one panel per scenario, start star, drawn trajectories, endpoints in red."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle as CirclePatch
+    from matplotlib.patches import Rectangle
+
+    from dog_core.shapes import Circle, parse_shape
+
+    n = len(results)
+    cols = min(n, 3)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 4 * rows), squeeze=False)
+    for ax, res in zip(axes.flat, results):
+        for i, j in zip(*layout.walls.nonzero()):
+            ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, color="0.35"))
+        for spec in res.scenario.obstacles:
+            shape = parse_shape(spec)
+            if isinstance(shape, Circle):
+                ax.add_patch(CirclePatch((shape.cx, shape.cy), shape.r, color="tab:orange", alpha=0.7))
+            else:
+                ax.add_patch(
+                    Rectangle(
+                        (shape.x0, shape.y0), shape.x1 - shape.x0, shape.y1 - shape.y0, color="tab:orange", alpha=0.7
+                    )
+                )
+        states = res.rollout.states
+        for s in states[:drawn]:
+            ax.plot(s[:, 0], s[:, 1], lw=1, alpha=0.8)
+        final = final_positions(states)
+        ax.scatter(final[:, 0], final[:, 1], s=8, c="red", zorder=3)
+        ax.scatter([states[0, 0, 0]], [states[0, 0, 1]], marker="*", s=200, c="limegreen", edgecolors="k", zorder=4)
+        rate = res.metrics.get("success_rate")
+        title = res.scenario.name + (f" ({100 * rate:.0f}%)" if rate is not None else "")
+        goal_text = "\n".join(textwrap.wrap(res.scenario.goal or "no goal", 48))
+        ax.set_title(f"{title}\n{goal_text}", fontsize=8)
+        rows_, cols_ = layout.shape
+        ax.set_xlim(-0.5, rows_ - 0.5)
+        ax.set_ylim(-0.5, cols_ - 0.5)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,161 @@
+"""The point-mass mazes as worlds: one `MazeWorld` per layout (`maze2d-open`, `maze2d-umaze`, ...)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dog_core.errors import DogError
+from dog_core.goals import parse_goal
+from dog_core.goals.terms import Reach
+from dog_core.planning.agent import AgentConfig, Rollout
+from dog_core.planning.guided import SamplerSettings
+from dog_core.shapes import parse_shape
+from dog_core.worlds.base import DrawSpec, Scenario, Scene, no_such
+from dog_core.worlds.maze import MAZE_EPISODE_STEPS, maze_env_id
+from dog_core.worlds.maze.controller import PDController
+from dog_core.worlds.maze.env import ACTION_DIMS, STATE_DIMS, PointMazeEnv
+from dog_core.worlds.maze.episodes import MazeEpisodes
+from dog_core.worlds.maze.layouts import LAYOUT_TEXTS, get_layout
+from dog_core.worlds.maze.metrics import maze_line, maze_metrics, plot_results
+from dog_core.worlds.maze.scenarios import PAPER_START, SCENARIOS
+
+HOPPER_ONLY = ("level", "policy", "policy_out", "ars_iterations", "workers")
+
+
+class MazeWorld:
+    """A maze layout: the point mass, its walls, the D4RL-style data and the paper's nine scenarios."""
+
+    reward_table = None
+    """The maze datasets record no rewards (D4RL's maze2d protocol is another issue's)."""
+
+    def __init__(self, layout: str) -> None:
+        self.layout = get_layout(layout)
+        self.scene = Scene(
+            name=f"maze2d-{layout}",
+            family="maze",
+            env_id=maze_env_id(layout),
+            state_dims=STATE_DIMS,
+            action_dims=ACTION_DIMS,
+            max_episode_steps=MAZE_EPISODE_STEPS[layout],
+            default_dataset_id=f"dog/maze2d-{layout}-v0",
+            fast_checkpoint="maze2d-open-fast" if layout == "open" else None,
+        )
+        self.draw = DrawSpec(floor_dims=("x", "y"), view="maze")
+
+    bench_scenarios = ("to-destination", "zero-shot")
+    """The scenarios `bench` times (the first) and scores (those with a success test)."""
+
+    def make_env(self, **kwargs) -> PointMazeEnv:
+        return PointMazeEnv(layout=self.layout, **kwargs)
+
+    def sampler_defaults(self) -> SamplerSettings:
+        return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.1)
+
+    def agent_defaults(self) -> AgentConfig:
+        return AgentConfig(replan_every=12, max_steps=400)
+
+    def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
+        xy = tuple(PAPER_START if start is None else start)
+        if len(xy) not in (2, 4):
+            raise DogError(f"--start takes X Y for {self.scene.name}, got {len(xy)} numbers")
+        state = np.zeros(4, np.float64)
+        state[: len(xy)] = xy
+        try:
+            self.make_env().reset(options={"start": state})  # validates the start against walls
+        except DogError as e:
+            raise DogError(f"--start {xy[0]:g} {xy[1]:g}: {e}") from None
+        return state
+
+    def episodes(
+        self, n: int, seed: int, start: tuple[float, ...] | None = None, obstacles: tuple[str, ...] = ()
+    ) -> MazeEpisodes:
+        env = PointMazeEnv(self.layout, obstacles=list(obstacles))
+        return MazeEpisodes(env, np.tile(self.start_state(start), (n, 1)))
+
+    def scenarios(self) -> dict[str, Scenario]:
+        return SCENARIOS
+
+    def check_goal(self, goal_spec: str, obstacles: tuple[str, ...]) -> None:
+        for spec in obstacles:
+            parse_shape(spec)
+        for term in parse_goal(goal_spec, self.scene.state_dims).terms:
+            if isinstance(term, Reach) and {"x", "y"} <= set(term.targets):
+                tx, ty = term.targets["x"], term.targets["y"]
+                if not self.layout.is_free_point(tx, ty):
+                    raise DogError(f"target ({tx:g}, {ty:g}) of {term.to_spec()!r} is outside the maze's free space")
+
+    def metrics(self, scenario: Scenario, rollout: Rollout, batch) -> dict:
+        return maze_metrics(scenario, rollout)
+
+    def summary_line(self, metrics: dict) -> str:
+        return maze_line(metrics)
+
+    def plot(self, results: list, path: str) -> None:
+        plot_results(results, self.layout, path)
+
+    def recorder(self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=()):
+        from dog_core.recording import RerunRecorder
+        from dog_core.worlds.maze.recording import MazeRecordingView
+
+        view = MazeRecordingView(PointMazeEnv(self.layout).model, self.layout.bounds, trail_every)
+        return RerunRecorder(
+            path,
+            scene=self.scene.name,
+            checkpoint=checkpoint,
+            view=view,
+            dt=self.scene.dt,
+            recording_name=recording_name,
+            obstacles=obstacles,
+        )
+
+    def pd_controller(self) -> PDController:
+        return PDController()
+
+    def generate_command(self, dataset_id: str) -> str | None:
+        if dataset_id == self.scene.default_dataset_id:
+            return f"python -m dog_core generate --scene {self.scene.name}"
+        return None
+
+    def generate(self, config, progress: bool) -> None:
+        """D4RL's maze2d generation policy as one long stream, cut into episodes."""
+        from dog_core.data.minari_writer import check_dataset_id_free, write_minari_dataset
+        from dog_core.worlds.maze.datasets import GenerateConfig, generate_stream, summarize
+
+        given = [f"--{k.replace('_', '-')}" for k in HOPPER_ONLY if getattr(config, k, None) is not None]
+        if given:
+            raise no_such(self.scene.name, ", ".join(given), "they set the hopper's behaviour policy and levels")
+        defaults = GenerateConfig()
+        cfg = GenerateConfig(
+            steps=defaults.steps if config.steps is None else config.steps,
+            seed=config.seed,
+            action_noise=defaults.action_noise if config.action_noise is None else config.action_noise,
+            episode_steps=defaults.episode_steps if config.episode_steps is None else config.episode_steps,
+        )
+        dataset_id = config.dataset_id or self.scene.default_dataset_id
+        check_dataset_id_free(dataset_id)
+        t0 = time.perf_counter()
+        stream = generate_stream(self.layout, cfg, progress=progress)
+        elapsed = time.perf_counter() - t0
+        write_minari_dataset(
+            dataset_id,
+            self.scene.env_id,
+            stream.episodes(cfg.episode_steps),
+            description=(
+                f"{self.scene.name}: D4RL maze2d generation policy (shortest grid paths + PD, action noise "
+                f"{cfg.action_noise}), {cfg.steps} steps, seed {cfg.seed}, episodes of "
+                f"{cfg.episode_steps} steps cut from one continuous stream; no goals stored."
+            ),
+            algorithm_name="d4rl-maze2d-waypoint-controller",
+            code_permalink="dog_core/worlds/maze/datasets.py",
+        )
+        print(f"wrote dataset {dataset_id!r} ({self.scene.name}, seed {cfg.seed})")
+        for line in summarize(self.layout, stream, cfg.episode_steps).lines():
+            print("  " + line)
+        print(f"  generation speed: {cfg.steps / elapsed:,.0f} env steps/s")
+
+
+def worlds() -> list[MazeWorld]:
+    return [MazeWorld(name) for name in LAYOUT_TEXTS]
