@@ -2,7 +2,7 @@
 
     python benchmarks/page_render.py [--updates 12] [--json OUT] [--tiny]
 
-Serves the playground's maze world (floor and walls, `playground/world_meshes.py`) with a fan of
+Serves the playground's maze world (floor and walls, `playground/views/meshes.py`) with a fan of
 64 random plans of horizon 64 from its own viser server, no torch, and drives Debian's headless
 chromium at the latency harness's 1200 x 800. Every 1.2 s it replaces the fan's points, and the
 page's own clock (`PAGE_CLOCK` from benchmarks/playground_latency.py) times each update from
@@ -30,10 +30,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from playground_latency import FLAGS, PAGE_CLOCK  # noqa: E402
 
-from dog_core.envs import get_layout  # noqa: E402
-from dog_core.envs.point_maze import PointMazeEnv  # noqa: E402
-from playground.session import FAN_EVERY, plan_fan_segments  # noqa: E402
-from playground.world_meshes import WALL_RGB, floor_mesh, geoms_mesh  # noqa: E402
+from dog_core.worlds.maze import get_layout  # noqa: E402
+from dog_core.worlds.maze.env import PointMazeEnv  # noqa: E402
+from playground.views.maze import FAN_EVERY, plan_fan_segments  # noqa: E402
+from playground.views.meshes import WALL_RGB, floor_mesh, geoms_mesh  # noqa: E402
 
 
 @dataclass(frozen=True)

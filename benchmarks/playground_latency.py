@@ -220,22 +220,24 @@ def server_side(args: argparse.Namespace) -> None:
         session = next(iter(app.sessions.values()))
         session.worker.wait_idle(120)
         drawn: list[float] = []
-        draw = session._draw_plan
+        view = session.view  # the maze view draws the plans
+        draw = view.draw_plan
 
-        def timed_draw(plan, status=None):
-            draw(plan, status)
+        def timed_draw(plan, anchor=None):
+            line = draw(plan, anchor)
             drawn.append(time.perf_counter())
+            return line
 
-        session._draw_plan = timed_draw
+        view.draw_plan = timed_draw
         rng = np.random.default_rng(0)
         first, final = [], []
         while len(first) < args.clicks:
             x, y = rng.uniform(0.6, 5.4), rng.uniform(0.6, 5.4)
-            if not session.shared.layout.is_free_point(x, y):
+            if not view.layout.is_free_point(x, y):
                 continue
             drawn.clear()
             t0 = time.perf_counter()
-            session.on_scene_click(SimpleNamespace(ray_origin=(x, y, 10.0), ray_direction=(0.0, 0.0, -1.0)))
+            view.on_scene_click(SimpleNamespace(ray_origin=(x, y, 10.0), ray_direction=(0.0, 0.0, -1.0)))
             session.worker.wait_idle(60)
             first.append(1000 * (drawn[0] - t0))
             final.append(1000 * (drawn[-1] - t0))

@@ -1,4 +1,4 @@
-"""The playground server: loads the scene's model once, serves the static world, one Session per tab."""
+"""The playground server: loads the scene's model once, serves the static world (its view's), one Session per tab."""
 
 from __future__ import annotations
 
@@ -7,21 +7,19 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import viser
 
-from dog_core.envs import get_layout
-from dog_core.envs.point_maze import PointMazeEnv
 from dog_core.errors import DogError
 from dog_core.models.executor import load_executor
 from dog_core.planning.planner import TRAIN_HINT, DiffusionPlanner
 from dog_core.recording import RerunRecorder
-from dog_core.scenes import get_scene
-from playground.session import Session, Shared
-from playground.world_meshes import WALL_RGB, floor_mesh, geoms_mesh
+from dog_core.worlds.registry import DEFAULT_SCENE, World, get_world
+from playground.session import Session
 
 
 def load_models(directory, hint: str):
@@ -38,12 +36,14 @@ def load_models(directory, hint: str):
 
 @dataclass(frozen=True)
 class PlaygroundConfig:
-    """Where to serve and what to load."""
+    """Start the DOG playground (a viser server): where to serve and what to load."""
 
     host: str = "127.0.0.1"
+    """Interface to bind (0.0.0.0 for all)."""
     port: int = 8080
-    scene: str = "maze2d-open"
+    scene: str = DEFAULT_SCENE
     checkpoint: str | None = None
+    """Checkpoint dir (default: the scene's shipped one for the playground; maze2d-open: its fast planner)."""
     record: str | None = None
     """Record the whole server session (every tab) to this .rrd from the start."""
     rollouts_dir: str = "rollouts"
@@ -51,10 +51,18 @@ class PlaygroundConfig:
     recordings_dir: str = "recordings"
     """Where the UI's Record toggle writes its timestamped files."""
     threads: int | None = None
-    """torch's intra-op threads for planning; None: one per core but one (`default_threads`)."""
+    """torch's intra-op threads for planning; None: one per core but one, left to the browser (`default_threads`)."""
     shadows: bool = False
     """Let the default lights cast shadows. Off by default: a page rendered without a GPU (chromium
     falls back to software WebGL) spends ~60 ms more per frame on the shadow passes (README)."""
+
+    def check(self) -> None:
+        """A one-line DogError for a value no server can use (not `__post_init__`: tyro would catch
+        the error there and print its own box instead of the one line)."""
+        if self.threads is not None and self.threads < 1:
+            raise DogError(f"--threads must be >= 1, got {self.threads}")
+        if not 0 <= self.port <= 65535:
+            raise DogError(f"--port must be in 0..65535, got {self.port}")
 
 
 def default_threads() -> int:
@@ -65,34 +73,42 @@ def default_threads() -> int:
     return max(1, (os.cpu_count() or 2) - 1)
 
 
+@dataclass
+class Shared:
+    """What every session uses: the world, the planner and executor (loaded once), and recording."""
+
+    world: World
+    planner: object
+    executor: object
+    plan_lock: threading.Lock
+    make_recorder: Callable[[Path, str], RerunRecorder]
+    """Opens a recorder of this world at a path, with a recording name."""
+    rollouts_dir: Path
+    recordings_dir: Path
+    recorder: RerunRecorder | None = None
+    """The server-wide `--record` file, if any."""
+
+
 class Playground:
     """A running viser server with the shared model and a session per connected client."""
 
     def __init__(self, config: PlaygroundConfig) -> None:
-        scene = get_scene(config.scene)
+        from playground.views import view_for
+
+        config.check()
+        world = get_world(config.scene)
+        scene, view = world.scene, view_for(world)
         import torch
 
         torch.set_num_threads(config.threads or default_threads())
         directory = config.checkpoint or scene.playground_checkpoint_dir
         hint = TRAIN_HINT.format(scene=scene.name, dataset=scene.default_dataset_id, out=directory)
-        self.sessions: dict[int, object] = {}
+        self.sessions: dict[int, Session] = {}
         self._stopped = False
-        if scene.layout is None:
-            self._init_hopper(config, scene, directory, hint)
-            return
-        layout = get_layout(scene.layout)
         planner, executor = load_models(directory, hint)
-        model = PointMazeEnv(layout).model
 
         def make_recorder(path: Path, name: str) -> RerunRecorder:
-            return RerunRecorder(
-                path,
-                scene=scene.name,
-                checkpoint=planner.checkpoint_id,
-                model=model,
-                bounds=layout.bounds,
-                recording_name=name,
-            )
+            return world.recorder(path, planner.checkpoint_id, name)
 
         recorder = None
         if config.record:
@@ -102,7 +118,7 @@ class Playground:
             except DogError as e:
                 print(f"warning: {e}; the playground runs without recording", file=sys.stderr)
         self.shared = Shared(
-            layout=layout,
+            world=world,
             planner=planner,
             executor=executor,
             plan_lock=threading.Lock(),
@@ -111,68 +127,14 @@ class Playground:
             recordings_dir=Path(config.recordings_dir),
             recorder=recorder,
         )
-        self.server = viser.ViserServer(host=config.host, port=config.port, label="DOG Playground")
+        self.server = viser.ViserServer(host=config.host, port=config.port, label=view.label)
         self.server.scene.configure_default_lights(cast_shadow=config.shadows)
-        self._session_type = Session
-        self._draw_world(layout)
+        view.draw_world(self.server, world)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
-
-    def _init_hopper(self, config: PlaygroundConfig, scene, directory, hint: str) -> None:
-        """The hopper scene: the robot and its ghost poses (playground/hopper_session.py)."""
-        from dog_core.recording import HopperRecorder
-        from playground.hopper_session import HopperSession, HopperShared
-
-        planner, executor = load_models(directory, hint)
-        env = scene.make_env()
-        model = env.unwrapped.model
-
-        def make_recorder(path: Path, name: str) -> RerunRecorder:
-            return HopperRecorder(
-                path, scene=scene.name, checkpoint=planner.checkpoint_id, model=model, dt=scene.dt, recording_name=name
-            )
-
-        recorder = None
-        if config.record:
-            try:
-                recorder = make_recorder(Path(config.record), f"playground session {time.strftime('%Y-%m-%d %H:%M')}")
-                print(f"recording the session to {config.record}")
-            except DogError as e:
-                print(f"warning: {e}; the playground runs without recording", file=sys.stderr)
-        self.shared = HopperShared(
-            planner=planner,
-            executor=executor,
-            plan_lock=threading.Lock(),
-            make_recorder=make_recorder,
-            rollouts_dir=Path(config.rollouts_dir),
-            recordings_dir=Path(config.recordings_dir),
-            recorder=recorder,
-        )
-        self.server = viser.ViserServer(host=config.host, port=config.port, label="DOG Playground: hopper")
-        self.server.scene.configure_default_lights(cast_shadow=config.shadows)
-        self._session_type = HopperSession
-        cam = self.server.initial_camera
-        cam.look_at, cam.position, cam.up = (0.0, 0.0, 0.8), (0.5, -4.0, 1.4), (0.0, 0.0, 1.0)
-        self.server.on_client_connect(self._connect)
-        self.server.on_client_disconnect(self._disconnect)
-
-    def _draw_world(self, layout) -> None:
-        model = PointMazeEnv(layout).model
-        sc = self.server.scene
-        sc.set_up_direction("+z")
-        sc.add_mesh_trimesh("/world/floor", floor_mesh(layout.bounds))
-        walls = geoms_mesh(model, "wall_", WALL_RGB)
-        if walls is not None:
-            sc.add_mesh_trimesh("/world/walls", walls)
-        rows, cols = layout.shape
-        cx, cy = (rows - 1) / 2, (cols - 1) / 2
-        cam = self.server.initial_camera
-        cam.look_at = (cx, cy, 0.0)
-        cam.position = (cx - 0.45 * rows, cy, 1.15 * max(rows, cols))
-        cam.up = (0.0, 0.0, 1.0)
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        self.sessions[client.client_id] = self._session_type(client, self.shared)
+        self.sessions[client.client_id] = Session(client, self.shared)
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         session = self.sessions.pop(client.client_id, None)

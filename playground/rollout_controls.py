@@ -1,8 +1,8 @@
-"""Run / Pause / Reset, shared by the maze and hopper sessions: a thread that steps the session's
+"""Run / Pause / Reset of a session, for every world: a thread that steps the session's
 world in real time (one env step per env dt of wall time) until paused, reset or told to stop.
 
 A session mixes this in and provides `state`, `env_step`, `sim_time`, `recording`, `status`,
-`last_plan`, `_followed`, `settings()`, `refresh()`, `show_error()`, and three hooks:
+`last_plan` (the plan followed, if any), `settings()`, `refresh()`, `show_error()`, and three hooks:
 `_rollout_goal()` (the goal spec and obstacles the recording notes at Run), `_step_rollout()` (one
 env step; a reason to stop, e.g. "fell", or None) and `_reset_world()` (back to the start state).
 """
@@ -28,7 +28,7 @@ class RolloutControls:
         if self.running:
             return
         spec, obstacles = self._rollout_goal()
-        plan = self.last_plan if self._followed is not None else None
+        plan = self.last_plan
         self.recording.start_rollout(self.env_step, self.state, spec, obstacles, plan, self.settings().describe())
         self._stop_reason = "paused"
         self.running = True

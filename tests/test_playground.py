@@ -18,8 +18,8 @@ from viser import SceneClickEvent, SceneRectSelectEvent
 
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
-from playground.session import plan_fan_segments
-from playground.world_meshes import ray_floor_hit, screen_ray
+from playground.views.maze import plan_fan_segments
+from playground.views.meshes import ray_floor_hit, screen_ray
 
 CHROMIUM = shutil.which("chromium")
 FLAGS = [
@@ -104,6 +104,7 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         page.goto(app.url)
         assert wait_for(lambda: len(app.sessions) == 1, 60), "the page never connected"
         session = next(iter(app.sessions.values()))
+        view = session.view
         assert session.worker.wait_idle(120) and session.last_plan is not None  # the initial fan
         assert session.last_plan.plans.shape[1] == session.settings().samples
         # A slider typed in the real page re-plans with the new value (latest wins).
@@ -115,13 +116,13 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         number.press("Enter")
         assert wait_for(lambda: session.samples.value == 16, 20), "the slider change never reached the server"
         assert wait_for(lambda: session.last_plan.plans.shape[1] == 16, 60), "no re-plan with the new sample count"
-        before = gr.target_of(session.rows, session.dims)
+        before = gr.target_of(view.rows, view.dims)
         canvas = page.locator("canvas").first
         box = canvas.bounding_box()
         page.mouse.click(box["x"] + box["width"] * 0.45, box["y"] + box["height"] * 0.5)
-        assert wait_for(lambda: gr.target_of(session.rows, session.dims) != before, 20), "click did not set a target"
-        x, y = gr.target_of(session.rows, session.dims)
-        assert session.shared.layout.is_free_point(x, y)
+        assert wait_for(lambda: gr.target_of(view.rows, view.dims) != before, 20), "click did not set a target"
+        x, y = gr.target_of(view.rows, view.dims)
+        assert view.layout.is_free_point(x, y)
 
         def passes_target() -> bool:  # the click's replan may still be on its way: wait for it
             chosen = session.last_plan.best()[0, :, :2]
@@ -132,16 +133,16 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         # The click handler sets the rows first and the Spec text after them (its relabels go over
         # the websocket in between), and the old plan from (3, 3) can pass a target near the start:
         # wait for the text rather than read it the moment the rows change.
-        assert wait_for(lambda: f"x={x:.3g}" in session.spec_text.value, 30), session.spec_text.value
+        assert wait_for(lambda: f"x={x:.3g}" in view.spec_text.value, 30), view.spec_text.value
         # A bad spec typed into the text box is refused and nothing is lost.
-        rows_before = list(session.rows)
-        session.spec_text.value = "reach:x=oops"
-        session._apply_spec_text()
-        assert session.rows == rows_before and "error" in session.status.content
+        rows_before = list(view.rows)
+        view.spec_text.value = "reach:x=oops"
+        view._apply_spec_text()
+        assert view.rows == rows_before and "error" in session.status.content
 
         # Draw: a circle, a box (two corners), waypoints; each becomes a goal term and a marker.
         def click(x_, y_):
-            session.on_scene_click(
+            view.on_scene_click(
                 SceneClickEvent(
                     client=session.client,
                     client_id=session.client.client_id,
@@ -152,35 +153,35 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
                 )
             )
 
-        session.mode.value = "circle"
+        view.mode.value = "circle"
         click(4.0, 2.0)
-        session.mode.value = "box"
+        view.mode.value = "box"
         click(1.5, 1.5)
         click(2.4, 2.2)
-        session.mode.value = "waypoint"
+        view.mode.value = "waypoint"
         click(2.0, 5.0)
         click(4.0, 5.0)
-        kinds = [r.kind for r in session.rows]
+        kinds = [r.kind for r in view.rows]
         assert kinds.count("avoid") == 2 and "follow" in kinds and "reach" in kinds
-        assert len(gr.obstacles_of(session.rows, session.dims)) == 2
-        assert gr.path_of(session.rows, session.dims) == [(2.0, 5.0), (4.0, 5.0)]
-        assert "avoid:box" in session.spec_text.value and "follow:path=2 5|4 5" in session.spec_text.value
+        assert len(gr.obstacles_of(view.rows, view.dims)) == 2
+        assert gr.path_of(view.rows, view.dims) == [(2.0, 5.0), (4.0, 5.0)]
+        assert "avoid:box" in view.spec_text.value and "follow:path=2 5|4 5" in view.spec_text.value
         click(9.0, 9.0)  # off the floor: refused, nothing changes
-        assert gr.path_of(session.rows, session.dims) == [(2.0, 5.0), (4.0, 5.0)]
-        session.mode.value = "circle"
+        assert gr.path_of(view.rows, view.dims) == [(2.0, 5.0), (4.0, 5.0)]
+        view.mode.value = "circle"
         click(float(session.state[0]), float(session.state[1]))  # would cover the agent: refused
-        assert len(gr.obstacles_of(session.rows, session.dims)) == 2
+        assert len(gr.obstacles_of(view.rows, view.dims)) == 2
         # Drag handles: the target and each obstacle have one; dragging moves them (not onto the agent).
-        assert {"target", "obstacle0", "obstacle1"} <= set(session._handles)
-        session._on_drag("target", SimpleNamespace(position=(2.5, 4.5, 0.05)))
-        assert gr.target_of(session.rows, session.dims) == (2.5, 4.5)
-        session._on_drag("obstacle0", SimpleNamespace(position=(4.5, 1.5, 0.05)))
-        moved = gr.obstacles_of(session.rows, session.dims)[0]
+        assert {"target", "obstacle0", "obstacle1"} <= set(view._handles)
+        view._on_drag("target", SimpleNamespace(position=(2.5, 4.5, 0.05)))
+        assert gr.target_of(view.rows, view.dims) == (2.5, 4.5)
+        view._on_drag("obstacle0", SimpleNamespace(position=(4.5, 1.5, 0.05)))
+        moved = gr.obstacles_of(view.rows, view.dims)[0]
         assert (moved.cx, moved.cy) == (4.5, 1.5)
-        session._on_drag("obstacle0", SimpleNamespace(position=tuple(session.state[:2]) + (0.05,)))
-        assert gr.obstacles_of(session.rows, session.dims)[0] == moved  # would cover the agent: refused
+        view._on_drag("obstacle0", SimpleNamespace(position=tuple(session.state[:2]) + (0.05,)))
+        assert gr.obstacles_of(view.rows, view.dims)[0] == moved  # would cover the agent: refused
         # Shift + drag a rectangle: a box obstacle where the rectangle meets the floor.
-        session.on_rect_select(
+        view.on_rect_select(
             SceneRectSelectEvent(
                 client=session.client,
                 client_id=session.client.client_id,
@@ -189,16 +190,14 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
                 modifier="shift",
             )
         )
-        assert len(gr.obstacles_of(session.rows, session.dims)) == 3
-        session.remove_row(len(session.rows) - 1)  # its row's remove button
-        assert len(gr.obstacles_of(session.rows, session.dims)) == 2 and len(session._remove_buttons) == len(
-            session.rows
-        )
-        session._set_row(0, weight=3.0)
-        assert "w=3" in session.spec_text.value
+        assert len(gr.obstacles_of(view.rows, view.dims)) == 3
+        view.remove_row(len(view.rows) - 1)  # its row's remove button
+        assert len(gr.obstacles_of(view.rows, view.dims)) == 2 and len(view._remove_buttons) == len(view.rows)
+        view._set_row(0, weight=3.0)
+        assert "w=3" in view.spec_text.value
         assert session.worker.wait_idle(120) and session.last_plan is not None
-        session._edit_rows(lambda rows: gr.without_kind(gr.without_kind(rows, "avoid"), "follow"))
-        session.mode.value = "target"
+        view._edit_rows(lambda rows: gr.without_kind(gr.without_kind(rows, "avoid"), "follow"))
+        view.mode.value = "target"
         assert session.worker.wait_idle(120)
         # Step advances the physics by one env step.
         session.step_once()
@@ -215,7 +214,7 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         assert wait_for(lambda: not session.running, 120), "the rollout never finished"
         assert wait_for(lambda: session.recording.last_rollout_path is not None, 10)
         # The target is where the drag above left it, not where the click put it.
-        target = gr.target_of(session.rows, session.dims)
+        target = gr.target_of(view.rows, view.dims)
         assert target == (2.5, 4.5), session.status.content
         assert np.hypot(*(session.state[:2] - np.array(target))) < 0.5, session.status.content
         assert len(session.history) > 10 and session.sim_time > 0.1
@@ -238,7 +237,7 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         assert wait_for(lambda: len(app.sessions) == 2, 60)
         other = [s for s in app.sessions.values() if s is not session][0]
         assert other.worker.wait_idle(120)
-        assert gr.target_of(other.rows, other.dims) == before
+        assert gr.target_of(other.view.rows, other.dims) == before
         page.screenshot(path=str(tmp_path / "playground.png"))
         browser.close()
     assert wait_for(lambda: len(app.sessions) == 0, 20)

@@ -9,9 +9,9 @@ import pytest
 from viser_client import ViserTestClient, free_port
 
 from dog_core.errors import DogError
-from dog_core.evaluation.hopper import HOPPER_SCENARIOS
+from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS
 from playground.app import Playground, PlaygroundConfig
-from playground.hopper_session import HOPPER_PRESETS, HopperWeights, hopper_goal_spec, slider_weights
+from playground.views.hopper import HOPPER_PRESETS, HopperWeights, hopper_goal_spec, slider_weights
 
 
 @pytest.fixture(scope="module")
@@ -62,11 +62,10 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
             assert client.wait(lambda s=spec: session.goal_spec() == s, 20)
             scale = HOPPER_SCENARIOS[preset].scale  # a preset sets the scale its scenario is measured with
             assert client.wait(lambda s=scale: session.scale.value == s, 20)
-            sc = HOPPER_SCENARIOS[preset]  # and its replan interval and held dims (faster: 2, vx; slower: 4, none)
-            assert client.wait(
-                lambda sc=sc: (session.replan.value, session.hold_vx.value) == (sc.replan_every, "vx" in sc.held_dims),
-                20,
-            )
+            # and its replan interval and held dims (faster: 2, vx; slower: the world's 4, none)
+            agent = {"replan_every": app.shared.world.agent_defaults().replan_every} | HOPPER_SCENARIOS[preset].agent
+            want = (agent["replan_every"], "vx" in agent.get("held_dims", ()))
+            assert client.wait(lambda w=want: (session.replan.value, session.view.hold_vx.value) == w, 20)
             if preset == "slower":  # (the page shows a change; faster's 0.1 is what the page last sent)
                 assert client.wait(lambda s=scale: client.gui_value("Guidance scale") == s, 20)
             # Compared at one scale: from the standing start a scale as strong as slower's (0.4)
@@ -86,12 +85,12 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
         assert client.wait(lambda: session.env_step >= 150 or not session.running, 120)
         client.press("Pause")
         assert client.wait(lambda: not session.running and session.recording.last_rollout_path is not None, 30)
-        assert session.x > 0.2, f"the hopper moved only {session.x:.2f} m in {session.env_step} steps"
+        assert session.view.x > 0.2, f"the hopper moved only {session.view.x:.2f} m in {session.env_step} steps"
         assert client.wait(lambda: (client.position("/hopper/torso_geom") or (0,))[0] > 0.1, 10)
         assert session.recording.last_rollout_path.stat().st_size > 0
 
         client.press("Reset")
-        assert client.wait(lambda: session.env_step == 0 and abs(session.x) < 0.01, 20)
+        assert client.wait(lambda: session.env_step == 0 and abs(session.view.x) < 0.01, 20)
         assert np.isfinite(session.state).all()
     finally:
         client.close()

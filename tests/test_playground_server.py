@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 from viser_client import ViserTestClient, free_port
 
-from dog_core.evaluation.scenarios import SCENARIOS
+from dog_core.worlds.maze.scenarios import SCENARIOS
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
-from playground.session import PRESET_SCALE, plan_fan_segments
+from playground.views.maze import PRESET_SCALE, plan_fan_segments
 
 
 @pytest.fixture(scope="module")
@@ -63,9 +63,11 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
         fans = client.line_segments("/session/plans")
         assert fans[-1].shape[0] == session.settings().samples * per_plan  # N plans, one polyline each
         x, y = 2.0, 4.0
-        assert session.shared.layout.is_free_point(x, y)
+        assert session.view.layout.is_free_point(x, y)
         client.click_floor(x, y)
-        assert client.wait(lambda: gr.target_of(session.rows, session.dims) == (x, y), 20), "the click never landed"
+        assert client.wait(lambda: gr.target_of(session.view.rows, session.dims) == (x, y), 20), (
+            "the click never landed"
+        )
         assert client.wait(lambda: (client.position("/session/target") or (0, 0))[:2] == (x, y), 20)
 
         def fan_bent_to_target() -> bool:  # the newest chosen plan the page got passes the target
@@ -104,7 +106,7 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
 
         # A row's parameter box edits that term: the target moves to the typed point.
         client.set_gui("params 0: reach", "x=4,y=2.5,at=any")
-        assert client.wait(lambda: gr.target_of(session.rows, session.dims) == (4.0, 2.5), 20)
+        assert client.wait(lambda: gr.target_of(session.view.rows, session.dims) == (4.0, 2.5), 20)
         assert client.wait(lambda: (client.position("/session/target") or (0, 0))[:2] == (4.0, 2.5), 20)
         client.click_floor(2.0, 4.0)  # and a click writes the box back
         assert client.wait(lambda: client.gui_value("params 0: reach") == "x=2,y=4,at=any", 20)
@@ -125,7 +127,7 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
         assert client.wait(lambda: session.env_step == 0, 20)
         # A preset sets the scenario's goal and its guidance scale at the bench's share (PRESET_SCALE).
         client.set_gui("Preset", "direction")
-        assert client.wait(lambda: session.spec_text.value == SCENARIOS["direction"].goal, 20)
+        assert client.wait(lambda: session.view.spec_text.value == SCENARIOS["direction"].goal, 20)
         want = round(SCENARIOS["direction"].scale * PRESET_SCALE, 2)
         assert client.wait(lambda: client.gui_value("Guidance scale") == pytest.approx(want), 20)
     finally:
@@ -139,8 +141,8 @@ def test_two_clients_keep_separate_targets(app):
     try:
         a.click_floor(2.0, 4.0)
         b.click_floor(4.0, 2.0)
-        assert a.wait(lambda: gr.target_of(sa.rows, sa.dims) == (2.0, 4.0), 20)
-        assert b.wait(lambda: gr.target_of(sb.rows, sb.dims) == (4.0, 2.0), 20)
+        assert a.wait(lambda: gr.target_of(sa.view.rows, sa.dims) == (2.0, 4.0), 20)
+        assert b.wait(lambda: gr.target_of(sb.view.rows, sb.dims) == (4.0, 2.0), 20)
         assert a.wait(lambda: (a.position("/session/target") or (0, 0))[:2] == (2.0, 4.0), 20)
         assert b.wait(lambda: (b.position("/session/target") or (0, 0))[:2] == (4.0, 2.0), 20)
         # Each page's newest fan heads for its own target, not the other's.
@@ -156,7 +158,7 @@ def test_two_clients_keep_separate_targets(app):
 def test_bad_input_gets_a_notification_and_the_server_keeps_serving(app):
     client, session = connect(app, set())
     try:
-        target = gr.target_of(session.rows, session.dims)
+        target = gr.target_of(session.view.rows, session.dims)
 
         def told(title: str, count: int) -> bool:
             return sum(t == title for t, _ in client.notifications()) >= count
@@ -165,7 +167,7 @@ def test_bad_input_gets_a_notification_and_the_server_keeps_serving(app):
         assert client.wait(lambda: told("Outside the maze", 1), 20)
         client.click_ray((3.0, 3.0, 10.0), (0.0, 0.0, 1.0))  # at the sky: never meets the floor
         assert client.wait(lambda: told("Outside the maze", 2), 20)
-        assert gr.target_of(session.rows, session.dims) == target
+        assert gr.target_of(session.view.rows, session.dims) == target
 
         bad_specs = {
             "reach:x=oops": "oops",
@@ -177,13 +179,13 @@ def test_bad_input_gets_a_notification_and_the_server_keeps_serving(app):
             client.set_gui("Spec", spec)
             assert client.wait(lambda k=k: told("Error", k), 20), f"no error for {spec!r}"
             assert named in client.notifications()[-1][1], client.notifications()[-1]
-            assert gr.target_of(session.rows, session.dims) == target  # nothing lost
+            assert gr.target_of(session.view.rows, session.dims) == target  # nothing lost
         # A bad edit of a row's parameters is refused, and its box shows the term in force again.
         client.set_gui("params 0: reach", "x=nope")
         assert client.wait(lambda: told("Error", len(bad_specs) + 1), 20)
         assert "nope" in client.notifications()[-1][1]
-        assert client.wait(lambda: client.gui_value("params 0: reach") == gr.params_of(session.rows[0]), 20)
-        assert gr.target_of(session.rows, session.dims) == target
+        assert client.wait(lambda: client.gui_value("params 0: reach") == gr.params_of(session.view.rows[0]), 20)
+        assert gr.target_of(session.view.rows, session.dims) == target
         # A typed expression that overflows for every plan (e^50 squared is inf in float32): it
         # parses, the planner refuses it, in this tab.
         client.set_gui("Spec", "expr:mean(exp(100*x) * exp(100*y))")
@@ -191,17 +193,17 @@ def test_bad_input_gets_a_notification_and_the_server_keeps_serving(app):
         assert "not finite for any plan" in client.notifications()[-1][1]
         # A circle over the agent is refused.
         client.set_gui("Click sets", "circle")
-        assert client.wait(lambda: session.mode.value == "circle", 20)
+        assert client.wait(lambda: session.view.mode.value == "circle", 20)
         client.click_floor(float(session.state[0]), float(session.state[1]))
         assert client.wait(lambda: told("Not added", 1), 20)
-        assert gr.obstacles_of(session.rows, session.dims) == []
+        assert gr.obstacles_of(session.view.rows, session.dims) == []
         # A value the widget cannot hold (text into a number slider): viser drops it; nothing breaks.
         client.set_gui("Samples", "many")
         # ... and after all of that the same tab still plans from a good click.
         client.set_gui("Click sets", "target")
-        assert client.wait(lambda: session.mode.value == "target", 20)
+        assert client.wait(lambda: session.view.mode.value == "target", 20)
         client.click_floor(2.0, 4.0)
-        assert client.wait(lambda: gr.target_of(session.rows, session.dims) == (2.0, 4.0), 20)
+        assert client.wait(lambda: gr.target_of(session.view.rows, session.dims) == (2.0, 4.0), 20)
         assert session.worker.wait_idle(120) and session.last_plan is not None
         assert client.closed_reason is None
     finally:

@@ -1,0 +1,36 @@
+"""What draws each world in the playground: one view per `DrawSpec.view`, chosen by name.
+
+A `Session` (playground/session.py) knows no world: it owns one view object and asks it for
+everything that differs between worlds. A view is built as `View(session)` after the session's
+own state exists, and provides:
+
+- `label` (the page title), `preview` (a cheap first sampler for a new goal, or None) and
+  `plot_every` (env steps between plot updates);
+- `draw_world(server, world)` (a static method): the static scene and initial camera that every
+  tab shares;
+- `sampler_defaults()`: the Sampler panel's initial values;
+- `build_goal_controls()`, `build_sampler_controls()`, `build_run_controls()`: its GUI, into the
+  session's client, before, inside and after the session's own Sampler / Run folders;
+- `goal()`, `goal_spec()`, `obstacles()` (solid ones, for the episodes and the recordings),
+  `agent_overrides()` (AgentConfig fields its controls set);
+- `episodes(state, obstacles)`: a 1-episode batch, from the world's start (state None) or from
+  the state the agent is in (solid obstacles changed mid-run);
+- `anchor()` (read under the session's lock when a plan starts: what its drawing is placed from),
+  `draw_static()`, `draw_goal()` (on every goal or setting change), `draw_plan(plan, anchor)`
+  (returns the status line), `draw_state(terminated)` (after every env step), `plot(t)` (its plots at the times t);
+- `stop(terminated)`: why a rollout ends here, as (reason, notification colour), or None;
+- `on_reset()`: back at the start state.
+"""
+
+from __future__ import annotations
+
+from playground.views.hopper import HopperView
+from playground.views.maze import MazeView
+
+VIEWS = {"maze": MazeView, "hopper": HopperView}
+"""`DrawSpec.view` -> the class that draws that world."""
+
+
+def view_for(world) -> type:
+    """The view class that draws `world` (a `DogError`-free lookup: every registered world names one)."""
+    return VIEWS[world.draw.view]

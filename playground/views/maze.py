@@ -1,0 +1,282 @@
+"""The maze view: a point mass on the maze floor, the goal as term rows edited by clicks and drawings.
+
+The Goal folder holds the term rows (playground/goal_rows.py: the one source of truth for the
+target, the obstacles and the path), a preset per scenario and the spec text; the Draw folder says
+what a click on the floor adds. The scene shows the agent and its trail, the target, obstacles and
+waypoints with drag handles, and the plan distribution as one fan of line segments coloured by
+energy. A rollout stops when the agent is within `REACHED` of the target.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import viser
+
+from dog_core.evaluation.bench import BASE_SCALE
+from dog_core.planning.guided import Plan, SamplerSettings
+from dog_core.recording import energy_colors
+from dog_core.shapes import Circle
+from dog_core.worlds.maze.env import PARTICLE_RADIUS, PointMazeEnv
+from dog_core.worlds.maze.episodes import MazeEpisodes
+from playground import goal_rows as gr
+from playground.rollout_controls import SECONDS_X
+from playground.views.maze_goal import MazeGoalPanel
+from playground.views.meshes import WALL_RGB, floor_mesh, geoms_mesh
+
+PLAN_Z = 0.02
+FAN_EVERY = 4
+"""The plan fan draws each plan through every 4th step (and its last): 64 plans x 16 segments
+instead of 64 x 63. A software-rendered page (chromium without a GPU) spends ~0.04 ms per drawn
+segment per frame, so the full fan held each redraw ~120 ms longer (README, "Interactive-rate
+replanning"); the plans are smooth at that resolution, and the chosen plan is drawn in full."""
+
+
+def plan_fan_segments(xy: np.ndarray, every: int = FAN_EVERY) -> np.ndarray:
+    """[N, H, 2] plans -> [N, S, 2, 3] line segments through every `every`-th step and the last."""
+    keep = list(range(0, xy.shape[1], every))
+    if keep[-1] != xy.shape[1] - 1:
+        keep.append(xy.shape[1] - 1)
+    pts = xy[:, keep]
+    seg = np.zeros((xy.shape[0], len(keep) - 1, 2, 3), dtype=np.float32)
+    seg[:, :, 0, :2], seg[:, :, 1, :2] = pts[:, :-1], pts[:, 1:]
+    seg[..., 2] = PLAN_Z
+    return seg
+
+
+DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.07, through_model=True)
+"""The Sampler panel's initial values: `python -m dog_core bench` on the playground's fast planner
+found `warm-ddim10-s0.67` the fastest configuration within 3 points of the paper-faithful
+reference (README, "Interactive-rate replanning": DDIM 10 through the model, warm replans
+re-noised to 50%, guidance at 2/3 of each scenario's scale; ~90 ms per 64-plan warm replan,
+~200 ms for a new goal's cold plan). Its scale 0.0667 is rounded to the slider's step."""
+PRESET_SCALE = DEFAULT_SAMPLER.scale / BASE_SCALE
+"""A preset sets its scenario's scale times this, as the bench runs each scenario for a configuration."""
+PREVIEW = SamplerSettings(method="ddim", steps=3, scale=0.3, through_model=False)
+"""A new goal is answered twice: first by this cheap sampler (3 DDIM steps, gradient on x0_hat,
+~40 ms for 64 plans with the fast planner: the bench's `ddim3-x0` at twice its scale, whose chosen plan passed within
+0.5 of the target in 92% of 24 open-loop tries from the maze centre, against 79% at its scale),
+drawn at once, then by the Sampler panel's settings, which replace it unless a newer request
+came in first. Seeded, so a preview is the same for the same state and goal."""
+REACHED = 0.5
+"""A rollout ends when the agent is this close (m) to the target."""
+
+
+class MazeView(MazeGoalPanel):
+    """What a maze tab shows and edits; the goal rows and their controls are `MazeGoalPanel`'s."""
+
+    label = "DOG Playground"
+    preview = PREVIEW
+    plot_every = 3
+
+    def __init__(self, session) -> None:
+        self.session = session
+        self.client, self.world, self.layout = session.client, session.world, session.world.layout
+        self.dims = session.dims
+        self.lock = session.lock
+        super().__init__()
+        self._nodes: dict[str, object] = {}
+        self._n_obstacles_drawn = 0
+        self._speed: list[float] = []
+        self.plan_lines = None
+
+    @staticmethod
+    def draw_world(server: viser.ViserServer, world) -> None:
+        """The floor and walls (from the MuJoCo model) and a camera over the maze, for every tab."""
+        layout = world.layout
+        sc = server.scene
+        sc.set_up_direction("+z")
+        sc.add_mesh_trimesh("/world/floor", floor_mesh(layout.bounds))
+        walls = geoms_mesh(PointMazeEnv(layout).model, "wall_", WALL_RGB)
+        if walls is not None:
+            sc.add_mesh_trimesh("/world/walls", walls)
+        rows, cols = layout.shape
+        cx, cy = (rows - 1) / 2, (cols - 1) / 2
+        cam = server.initial_camera
+        cam.look_at = (cx, cy, 0.0)
+        cam.position = (cx - 0.45 * rows, cy, 1.15 * max(rows, cols))
+        cam.up = (0.0, 0.0, 1.0)
+
+    def sampler_defaults(self) -> SamplerSettings:
+        return DEFAULT_SAMPLER
+
+    def preset_scale(self, scenario) -> float:
+        return round(scenario.scale * PRESET_SCALE, 2)  # as the bench measures it
+
+    # -- what the session asks -----------------------------------------------------------------
+    def obstacles(self) -> list:
+        with self.lock:
+            return gr.obstacles_of(self.rows, self.dims) if self.solid.value else []
+
+    def agent_overrides(self) -> dict:
+        return {}
+
+    def episodes(self, state: np.ndarray | None, obstacles: list) -> MazeEpisodes:
+        if state is None:
+            return self.world.episodes(1, 0, obstacles=tuple(s.to_spec() for s in obstacles))
+        return MazeEpisodes(PointMazeEnv(self.layout, obstacles=list(obstacles)), state[None])  # velocity kept
+
+    def anchor(self) -> None:
+        return None
+
+    def covers_agent(self, shape) -> bool:
+        state = self.session.state
+        return shape.distance(float(state[0]), float(state[1])) < PARTICLE_RADIUS
+
+    def stop(self, terminated: bool) -> tuple[str, str] | None:
+        target = gr.target_of(self.rows, self.dims)
+        state = self.session.state
+        if target is not None and float(np.hypot(state[0] - target[0], state[1] - target[1])) < REACHED:
+            return "target reached", "green"
+        return None
+
+    # -- drawing -------------------------------------------------------------------------------
+    def build_run_controls(self) -> None:
+        gui = self.client.gui
+        self.legend = gui.add_markdown("")
+        self.speed_plot = gui.add_uplot(
+            data=(np.zeros(1), np.zeros(1)),
+            series=(viser.uplot.Series(label="t (s)"), viser.uplot.Series(label="speed (m/s)", stroke="teal")),
+            title="speed",
+            aspect=2.0,
+            scales=SECONDS_X,
+        )
+
+    def draw_static(self) -> None:
+        sc, state, start = self.client.scene, self.session.state, self.session.start
+        self.agent = sc.add_icosphere(
+            "/session/agent", radius=PARTICLE_RADIUS, color=(30, 100, 230), position=(*state[:2], 0.0)
+        )
+        sc.add_icosphere("/session/start", radius=0.06, color=(60, 200, 60), position=(*start[:2], 0.0))
+
+    def draw_goal(self) -> None:
+        sc = self.client.scene
+        with self.lock:
+            target = gr.target_of(self.rows, self.dims)
+            shapes = gr.obstacles_of(self.rows, self.dims)
+            path = gr.path_of(self.rows, self.dims)
+        if target is not None:
+            self._nodes["/session/target"] = sc.add_cylinder(
+                "/session/target", radius=0.15, height=0.02, color=(230, 60, 60), position=(*target, 0.0)
+            )
+        else:
+            self._remove("/session/target")
+        opacity = 0.9 if self.solid.value else 0.35
+        for k, shape in enumerate(shapes):
+            name = f"/session/obstacles/{k}"
+            if isinstance(shape, Circle):
+                self._nodes[name] = sc.add_cylinder(
+                    name,
+                    radius=shape.r,
+                    height=0.4,
+                    color=(204, 51, 51),
+                    opacity=opacity,
+                    position=(shape.cx, shape.cy, 0.0),
+                )
+            else:
+                self._nodes[name] = sc.add_box(
+                    name,
+                    color=(204, 51, 51),
+                    dimensions=(shape.x1 - shape.x0, shape.y1 - shape.y0, 0.4),
+                    opacity=opacity,
+                    position=((shape.x0 + shape.x1) / 2, (shape.y0 + shape.y1) / 2, 0.0),
+                )
+        for k in range(len(shapes), self._n_obstacles_drawn):
+            self._remove(f"/session/obstacles/{k}")
+        self._n_obstacles_drawn = len(shapes)
+        self._draw_handles()
+        if len(path) >= 2:
+            pts = np.array([[(*a, PLAN_Z), (*b, PLAN_Z)] for a, b in zip(path[:-1], path[1:])], dtype=np.float32)
+            self._nodes["/session/path"] = sc.add_line_segments("/session/path", pts, (250, 200, 40), thickness=0.03)
+        else:
+            self._remove("/session/path")
+
+    def _draw_handles(self) -> None:
+        """A drag gizmo (xy only) on the target and on each obstacle; dragging edits the goal rows."""
+        with self.lock:
+            wanted: dict[str, tuple[float, float]] = {}
+            target = gr.target_of(self.rows, self.dims)
+            if target is not None:
+                wanted["target"] = target
+            for k, shape in enumerate(gr.obstacles_of(self.rows, self.dims)):
+                x0, y0, x1, y1 = shape.bounds
+                wanted[f"obstacle{k}"] = ((x0 + x1) / 2, (y0 + y1) / 2)
+        if not self.drag.value:
+            wanted = {}
+        bx0, by0, bx1, by1 = self.layout.bounds
+        for key in list(self._handles):
+            if key not in wanted:
+                self._handles.pop(key).remove()
+        for key, (x, y) in wanted.items():
+            handle = self._handles.get(key)
+            if handle is None:
+                handle = self.client.scene.add_transform_controls(
+                    f"/session/handles/{key}",
+                    scale=0.5,
+                    active_axes=(True, True, False),
+                    disable_rotations=True,
+                    translation_limits=((bx0, bx1), (by0, by1), (0.0, 0.0)),
+                    position=(x, y, 0.05),
+                )
+                handle.on_update(lambda ev, key=key: self._on_drag(key, ev.target))
+                self._handles[key] = handle
+            elif time.perf_counter() - self._dragged_at.get(key, -1e9) > 0.5:  # not while the user drags it
+                if np.hypot(handle.position[0] - x, handle.position[1] - y) > 1e-3:
+                    handle.position = (x, y, 0.05)
+
+    def _remove(self, name: str) -> None:
+        handle = self._nodes.pop(name, None)
+        if handle is not None:
+            handle.remove()
+
+    def draw_plan(self, plan: Plan, anchor=None) -> str:
+        plans, energy = plan.plans[0], plan.energy[0]
+        n = plans.shape[0]
+        xy = plans[:, :, :2]
+        seg = plan_fan_segments(xy)
+        colors = np.repeat(energy_colors(energy)[:, None, None, :], seg.shape[1], axis=1).repeat(2, axis=2)
+        sc = self.client.scene
+        points, cols = seg.reshape(-1, 2, 3), colors.reshape(-1, 2, 3)
+        if self.plan_lines is None:
+            self.plan_lines = sc.add_line_segments("/session/plans", points, cols, thickness=0.015)
+        else:
+            self.plan_lines.points, self.plan_lines.colors = points, cols
+        best = plan_fan_segments(xy[plan.chosen[0]][None], every=1)[0]
+        sc.add_line_segments(
+            "/session/chosen", best + np.array([0, 0, 0.005], np.float32), (255, 255, 255), thickness=0.04
+        )
+        ends = np.concatenate([xy[:, -1], np.full((n, 1), PLAN_Z)], axis=1).astype(np.float32)
+        sc.add_point_cloud("/session/ends", ends, (240, 60, 60), point_size=0.06, point_shape="circle")
+        finite = energy[np.isfinite(energy)]
+        self.legend.content = (
+            f"plans coloured by energy: **yellow** {finite.min():.3g} (low) ... **purple** {finite.max():.3g} (high); "
+            f"white = chosen"
+            if len(finite)
+            else "no finite energy"
+        )
+        return f"plan: {plan.seconds * 1000:.0f} ms, {n} samples"
+
+    def draw_state(self, terminated: bool) -> None:
+        """The agent where it is; its trail every 3rd step."""
+        s = self.session
+        self.agent.position = (*s.state[:2], 0.0)
+        if s.env_step % 3 == 0:
+            with self.lock:
+                hist = np.array(s.history)
+            pts = np.zeros((len(hist) - 1, 2, 3), np.float32)
+            pts[:, 0, :2], pts[:, 1, :2] = hist[:-1, :2], hist[1:, :2]
+            pts[..., 2] = PLAN_Z
+            self._nodes["/session/trail"] = self.client.scene.add_line_segments(
+                "/session/trail", pts, (90, 170, 255), thickness=0.03
+            )
+
+    def plot(self, t: np.ndarray) -> None:
+        """The speed plot, at the session's plot times `t`."""
+        self._speed.append(float(np.hypot(*self.session.state[2:4])))
+        self.speed_plot.data = (t, np.array(self._speed))
+
+    def on_reset(self) -> None:
+        self._speed = []
+        self.agent.position = (*self.session.state[:2], 0.0)
+        self._remove("/session/trail")
