@@ -94,7 +94,8 @@ def expert_bias_probe(episodes: int = 3, steps: int = 1000) -> None:
     import gymnasium as gym
 
     from dog_core.worlds.hopper.ars import LinearPolicy
-    from dog_core.worlds.hopper.datasets import DEFAULT_POLICY_DIR, VX_INDEX
+    from dog_core.worlds.hopper.datasets import DEFAULT_POLICY_DIR
+    from dog_core.worlds.hopper.env import VX as VX_INDEX
     from dog_core.worlds.hopper.env import hopper_step
 
     policy, _ = LinearPolicy.load(DEFAULT_POLICY_DIR / "expert")

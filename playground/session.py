@@ -59,6 +59,7 @@ class Session(RolloutControls):
         )
         self.view = view_for(self.world)(self)
         self._build_gui()
+        self.apply_scenario_agent(self.view.initial_scenario().agent)  # the preset the page opens on
         self.agent = self._new_agent()
         self._new_batch(None)
         self.view.draw_static()
@@ -135,7 +136,8 @@ class Session(RolloutControls):
 
     def configure_agent(self) -> None:
         """A control of the closed loop changed: the agent takes it from its next step on."""
-        self.agent.config = self.agent_config()
+        if getattr(self, "agent", None) is not None:  # not while the page is being built
+            self.agent.config = self.agent_config()
 
     def _actor(self):
         return self.world.pd_controller() if self.actor.value == "PD controller" else self.shared.executor

@@ -118,3 +118,23 @@ def test_warm_start_and_lookahead_flags_override_each_scenarios_own(tmp_path):
     assert report["scenarios"]["move-faraway"]["guided"]["warm_start"] is True
     assert report["scenarios"]["move-faraway"]["guided"]["lookahead"] == 0
     assert report["settings"]["warm_fraction"] == 0.2
+
+
+@pytest.mark.parametrize("scene, scenario", [("maze2d-open", "to-destination"), ("hopper", "faster")])
+def test_every_world_writes_its_executed_states_and_a_recording(scene, scenario, tmp_path):
+    from conftest import read_rrd
+
+    from dog_core.worlds.registry import get_scene
+
+    npz, rrd = tmp_path / "t.npz", tmp_path / "r.rrd"
+    args = ("--scene", scene, "--scenario", scenario, "--episodes", "2", "--max-steps", "20", "--samples", "2")
+    r = run_cli(*args, "--steps", "3", "--trajectories", str(npz), "--record", str(rrd))
+    assert r.returncode == 0, r.stderr
+    data = np.load(npz)
+    states = data[f"{scenario}/guided/states"]
+    assert list(data["dims"]) == list(get_scene(scene).state_dims) and states.shape == (2, 21, len(data["dims"]))
+    assert np.isfinite(states[:, 0]).all()
+    rows, _, _ = read_rrd(rrd)
+    for e in range(2):
+        steps = int(np.isfinite(states[e, :, 0]).sum()) - 1
+        assert rows[f"/action/{scenario}/guided/ep_{e:03d}"] == steps

@@ -13,7 +13,7 @@ import pytest
 from dog_core.cli import main
 from dog_core.data.loader import load_offline_dataset
 from dog_core.errors import DogError
-from dog_core.worlds.hopper.ars import ARSConfig, EpisodeRunner, LinearPolicy, train
+from dog_core.worlds.hopper.ars import ARSConfig, LinearPolicy, train
 from dog_core.worlds.hopper.datasets import (
     DEFAULT_POLICY_DIR,
     LEVELS,
@@ -24,6 +24,7 @@ from dog_core.worlds.hopper.datasets import (
     write_episodes,
 )
 from dog_core.worlds.hopper.env import VX
+from dog_core.worlds.hopper.rollouts import EpisodeRunner
 from dog_core.worlds.registry import get_scene
 
 TINY_ITERATIONS = 20
@@ -171,5 +172,7 @@ def test_bad_input_is_one_line_error(tiny, tmp_path, minari_root, capsys):
     assert "medium.json" in _error_line(capsys, argv)
     assert "no behaviour policy" in _error_line(capsys, base + ["--policy", str(tmp_path / "none")])
     assert "--episode-steps" in _error_line(capsys, argv + ["--episode-steps", "10"])
-    assert "for --scene hopper" in _error_line(capsys, ["generate", "--scene", "maze2d-open", "--level", "expert"])
+    assert "--level is not for maze2d-open" in _error_line(
+        capsys, ["generate", "--scene", "maze2d-open", "--level", "expert"]
+    )
     assert not list(minari_root.glob("**/*.hdf5"))

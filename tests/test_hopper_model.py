@@ -22,11 +22,12 @@ from dog_core.planning.agent import Agent, AgentConfig
 from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.worlds.base import Scenario
-from dog_core.worlds.hopper.ars import EpisodeRunner, LinearPolicy
+from dog_core.worlds.hopper.ars import LinearPolicy
 from dog_core.worlds.hopper.datasets import DEFAULT_POLICY_DIR
 from dog_core.worlds.hopper.episodes import HopperEpisodes
 from dog_core.worlds.hopper.metrics import D4RL_HOPPER_EXPERT, D4RL_HOPPER_RANDOM, normalized_return
 from dog_core.worlds.hopper.rewards import LEVEL_CHECKPOINTS, REWARD_GOAL, run_policy
+from dog_core.worlds.hopper.rollouts import EpisodeRunner
 from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS
 from dog_core.worlds.registry import ASSETS, get_world
 
@@ -247,7 +248,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
         (("rewards", "--levels", "expert-ish"), "expert-ish"),
         (("rewards", "--levels", "medium-expert", "--goal", "maximize:height"), "height"),
         (("evaluate", "--scene", "hopper", "--held-dims", "vx,speed"), "speed"),
-        (("evaluate", "--scene", "maze2d-open", "--held-dims", "speed"), "--held-dims: unknown dim speed"),
+        (("evaluate", "--scene", "maze2d-open", "--held-dims", "speed"), "--held-dims: unknown dim 'speed'"),
     ],
 )
 def test_cli_refuses_bad_hopper_input_in_one_line(args, needle):

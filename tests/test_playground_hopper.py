@@ -44,6 +44,9 @@ def test_presets_are_the_evaluated_scenarios():
             slider_weights(spec)
 
 
+from dog_core.worlds.hopper.env import VX as SCENE_VX  # noqa: E402
+
+
 def test_presets_replan_and_run_hops_forward(app, tmp_path):
     client = ViserTestClient(app.server.get_port())
     try:
@@ -54,6 +57,9 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
         ghosts = client.line_segments("/session/ghosts")[-1]
         assert ghosts.shape[0] % 4 == 0 and ghosts.shape[0] >= 4 * 4  # 4 capsules per ghost pose, several poses
         assert client.position("/hopper/torso_geom") is not None
+        # the page opens on faster with the settings its scenario is measured with
+        assert session.view.preset.value == "faster" and session.replan.value == 2 and session.view.hold_vx.value
+        assert session.agent.config.replan_every == 2 and session.agent.config.held_dims == (SCENE_VX,)
 
         planned = {}
         faster_spec = HOPPER_SCENARIOS["faster"].goal

@@ -19,7 +19,9 @@ own state exists, and provides:
   `draw_static()`, `draw_goal()` (on every goal or setting change), `draw_plan(plan, anchor)`
   (returns the status line), `draw_state(terminated)` (after every env step), `plot(t)` (its plots at the times t);
 - `stop(terminated)`: why a rollout ends here, as (reason, notification colour), or None;
-- `on_reset()`: back at the start state.
+- `on_reset()`: back at the start state;
+- `initial_scenario()`: the scenario its initial preset shows, whose agent settings the session
+  applies before the first plan (the hopper opens on faster: replan every 2, vx held).
 """
 
 from __future__ import annotations

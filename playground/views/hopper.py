@@ -127,10 +127,10 @@ class HopperView:
             h.on_update(lambda _: self._on_weights())
 
     def build_sampler_controls(self) -> None:
-        held = self.world.agent_defaults().held_dims
+        held = self.initial_scenario().agent.get("held_dims", ())  # the preset the page opens on
         self.hold_vx = self.client.gui.add_checkbox(
             "Executor holds vx",
-            VX in held,
+            "vx" in held,
             hint="hand the executor the hopper's own forward speed, not the plan's (faster's preset)",
         )
         self.hold_vx.on_update(lambda _: self.session.configure_agent())
@@ -147,6 +147,9 @@ class HopperView:
             aspect=2.0,
             scales=SECONDS_X,
         )
+
+    def initial_scenario(self):
+        return HOPPER_SCENARIOS[self.preset.value]
 
     def _apply_preset(self) -> None:
         name = self.preset.value

@@ -257,3 +257,6 @@ class MazeGoalPanel:
             self.session.status.content = f"{shape.to_spec()} would cover the agent"
             return
         self._edit_rows(lambda _: moved, rebuild=False)
+
+    def initial_scenario(self):
+        return self.world.scenarios()[self.preset.value]

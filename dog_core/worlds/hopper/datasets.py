@@ -42,21 +42,14 @@ import numpy as np
 from tqdm import tqdm
 
 from dog_core.errors import DogError
-from dog_core.worlds.hopper.ars import (
-    ARSConfig,
-    Episode,
-    LinearPolicy,
-    RolloutPool,
-    config_dict,
-    config_from_dict,
-    evaluate,
-    train,
-)
+from dog_core.worlds.base import ASSETS
+from dog_core.worlds.hopper.ars import ARSConfig, LinearPolicy, config_dict, config_from_dict, evaluate, train
 from dog_core.worlds.hopper.env import VX
+from dog_core.worlds.hopper.rollouts import Episode, RolloutPool
 
 ENV_ID = "Hopper-v5"
 LEVELS = ("medium", "medium-replay", "expert", "medium-expert", "speeds")
-DEFAULT_POLICY_DIR = Path(__file__).resolve().parent.parent.parent / "assets" / "policies" / "hopper"
+DEFAULT_POLICY_DIR = ASSETS / "policies" / "hopper"
 MEDIUM_FRACTION = 1 / 3
 SPEEDS_MAX_BIAS = 1.0
 """m/s: the largest bias on the expert's forward-speed reading in `speeds` (1.0: ~0.6 m/s)."""
