@@ -275,3 +275,16 @@ class RerunRecorder:
     def active(self) -> bool:
         """Still writing: not closed and no disk error so far."""
         return self.failed is None and not self._closed
+
+
+def scene_recorder(path: str | Path, scene, view: RecordingView, checkpoint: str, recording_name: str, obstacles=()):
+    """A recorder of `scene` (a `Scene`: its name and dt) drawn through the world's `view`."""
+    return RerunRecorder(
+        path,
+        scene=scene.name,
+        checkpoint=checkpoint,
+        view=view,
+        dt=scene.dt,
+        recording_name=recording_name,
+        obstacles=obstacles,
+    )

@@ -4,7 +4,8 @@
 
 The agent replans every few env steps from where it is, hands the executor the plan's next
 waypoint, and steps the physics; the recorder is an observer of the loop. Open the file with
-`rerun run.rrd`. Works for every world: the maze goes to (5, 5), the hopper runs faster.
+`rerun run.rrd`. Works for every world, with its first scenario that has a goal: the maze goes
+to (5, 5), the hopper runs faster.
 """
 
 import argparse
@@ -25,7 +26,7 @@ args = parser.parse_args()
 world = get_world(args.scene)
 directory = world.scene.checkpoint_dir
 planner, executor = DiffusionPlanner.load(directory), load_executor(directory)
-scenario = world.scenarios()["to-destination" if world.scene.family == "maze" else "faster"]
+scenario = next(sc for sc in world.scenarios().values() if sc.goal)
 settings = replace(world.sampler_defaults(), scale=scenario.scale)
 config = scenario_agent_config(scenario, world.agent_defaults(), world.scene.state_dims, set())
 config = replace(config, max_steps=args.steps)

@@ -110,19 +110,11 @@ class HopperWorld:
         plot_hopper(results, path)
 
     def recorder(self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=()):
-        from dog_core.recording import RerunRecorder
+        from dog_core.recording import scene_recorder
         from dog_core.worlds.hopper.recording import HopperRecordingView
 
         view = HopperRecordingView(self.make_env().unwrapped.model, self.scene.dt)
-        return RerunRecorder(
-            path,
-            scene=self.scene.name,
-            checkpoint=checkpoint,
-            view=view,
-            dt=self.scene.dt,
-            recording_name=recording_name,
-            obstacles=obstacles,
-        )
+        return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles)
 
     def pd_controller(self) -> None:
         return None

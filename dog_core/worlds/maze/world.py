@@ -97,19 +97,11 @@ class MazeWorld:
         plot_results(results, self.layout, path)
 
     def recorder(self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=()):
-        from dog_core.recording import RerunRecorder
+        from dog_core.recording import scene_recorder
         from dog_core.worlds.maze.recording import MazeRecordingView
 
         view = MazeRecordingView(PointMazeEnv(self.layout).model, self.layout.bounds, trail_every)
-        return RerunRecorder(
-            path,
-            scene=self.scene.name,
-            checkpoint=checkpoint,
-            view=view,
-            dt=self.scene.dt,
-            recording_name=recording_name,
-            obstacles=obstacles,
-        )
+        return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles)
 
     def pd_controller(self) -> PDController:
         return PDController()
