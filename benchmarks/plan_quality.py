@@ -28,9 +28,9 @@ from dog_core.data.loader import load_offline_dataset
 from dog_core.data.windows import FlatEpisodes, PlannerWindows
 from dog_core.models.executor import load_executor
 from dog_core.planning.planner import DiffusionPlanner
-from dog_core.worlds.maze.tracking import track_waypoints
 from dog_core.worlds.maze import PointMazeEnv
 from dog_core.worlds.maze.controller import PDController
+from dog_core.worlds.maze.tracking import track_waypoints
 from dog_core.worlds.registry import get_scene, get_world
 
 DT = 0.01

@@ -35,4 +35,6 @@ recorder = world.recorder(args.out, planner.checkpoint_id, f"example: {scenario.
 result = evaluate_scenario(world, planner, executor, scenario, args.episodes, settings, config, recorder=recorder)
 recorder.close()
 print(f"{scenario.name}: {world.summary_line(result.metrics)}")
-print(f"recorded {args.episodes} episodes of up to {args.steps} env steps to {args.out} (open it with: rerun {args.out})")
+print(
+    f"recorded {args.episodes} episodes of up to {args.steps} env steps to {args.out} (open it with: rerun {args.out})"
+)

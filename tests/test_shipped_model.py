@@ -15,10 +15,10 @@ from dog_core.data.loader import OfflineDataset
 from dog_core.data.windows import FlatEpisodes, PlannerWindows
 from dog_core.models.executor import load_executor
 from dog_core.planning.planner import DiffusionPlanner
-from dog_core.worlds.maze.tracking import track_waypoints
 from dog_core.worlds.maze import PointMazeEnv, get_layout
 from dog_core.worlds.maze.controller import PDController
 from dog_core.worlds.maze.datasets import GenerateConfig, generate_stream
+from dog_core.worlds.maze.tracking import track_waypoints
 from dog_core.worlds.registry import get_scene
 
 SCENE = get_scene("maze2d-open")
