@@ -93,8 +93,10 @@ def with_target(rows: list[TermRow], x: float, y: float) -> list[TermRow]:
     return [TermRow(spec)] + rows
 
 
-def with_obstacle(rows: list[TermRow], shape: Shape, weight: float = 20.0) -> list[TermRow]:
-    return rows + [TermRow(f"avoid:{shape.to_spec()}", weight=weight)]
+def with_obstacle(rows: list[TermRow], shape: Shape, params: str = "w=20") -> list[TermRow]:
+    """A drawn obstacle's avoid row, with the world's margin and weight (`World.obstacle_avoid`), as
+    every solid obstacle gets in `evaluate`."""
+    return rows + [row_of(parse_term(f"avoid:{shape.to_spec()}" + (f",{params}" if params else ""), DIMS_ANY))]
 
 
 def with_obstacle_moved(rows: list[TermRow], k: int, x: float, y: float) -> list[TermRow]:

@@ -324,7 +324,15 @@ class Session(RolloutControls):
         self.view.draw_state(terminated)
         if self.env_step % self.view.plot_every == 0:
             self._plot(energies)
-        return self.view.stop(terminated)
+        return self.view.stop(terminated) or self._arrived(agent.goal)
+
+    def _arrived(self, goal) -> tuple[str, str] | None:
+        """The goal's own arrival test, as `evaluate` ends an episode: every terminal term (reach,
+        partial) holds at the current state."""
+        terminal = [t for t in goal.terms if t.terminal and t.weight != 0.0]
+        if terminal and all(bool(t.satisfied_now(self.state[None])[0]) for t in terminal):
+            return "target reached", "green"
+        return None
 
     # -- plots ---------------------------------------------------------------------------------
     def _make_energy_plot(self, terms: list[str]):

@@ -49,7 +49,7 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
         "goal",
         "episodes",
         "success_rate",
-        "success_definition",
+        "description",
         "final_distance_mean",
         "path_length_mean",
         "endpoint_mean",
@@ -82,6 +82,11 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
         (["--goal", "reach:x=5,y=5", "--start", "0", "0"], "inside a wall"),
         (["--episodes", "0"], "--episodes must be >= 1"),
         (["--warm-fraction", "1.5"], "--warm-fraction must be in (0, 1]"),
+        (
+            ["--goal", "reach:x=4,y=3", "--obstacle", "box,x0=3.5,y0=2.5,x1=4.5,y1=4.5"],
+            "'reach:x=4,y=3' and the solid obstacle 'box,x0=3.5,y0=2.5,x1=4.5,y1=4.5' can never both hold",
+        ),
+        (["--goal", "partial:x=9"], "'partial:x=9' asks x = 9, outside the maze's free floor"),
     ],
 )
 def test_evaluate_refuses_bad_input(args, message):
@@ -138,3 +143,19 @@ def test_every_world_writes_its_executed_states_and_a_recording(scene, scenario,
     for e in range(2):
         steps = int(np.isfinite(states[e, :, 0]).sum()) - 1
         assert rows[f"/action/{scenario}/guided/ep_{e:03d}"] == steps
+
+
+def test_a_typed_goal_reports_success_ends_on_arrival_and_its_obstacle_is_avoided(tmp_path):
+    out = tmp_path / "r.json"
+    box = "box,x0=3.6,y0=4.4,x1=4.4,y1=5.4"
+    common = ("--start", "1", "5", "--goal", "reach:x=5,y=5", "--episodes", "4", "--samples", "4", "--steps", "3")
+    r = run_cli(*common, "--obstacle", box, "--json", str(out), "--max-steps", "300")
+    assert r.returncode == 0, r.stderr
+    m = json.loads(out.read_text())["scenarios"]["custom"]["guided"]
+    assert m["goal"] == f"reach:x=5,y=5 ; avoid:{box},margin=0.25,w=20" and m["ends_on_arrival"]
+    assert set(m["term_success_rate"]) == {"reach", "avoid"} and 0.0 <= m["success_rate"] <= 1.0
+    assert len(m["success"]) == 4
+    r = run_cli(*common, "--obstacle", box, "--no-avoid-obstacles", "--go-on", "--max-steps", "30", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    m = json.loads(out.read_text())["scenarios"]["custom"]["guided"]
+    assert m["goal"] == "reach:x=5,y=5" and not m["ends_on_arrival"]

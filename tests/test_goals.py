@@ -225,3 +225,64 @@ def test_expression_errors_at_evaluation_are_clear():
 def test_bad_specs_get_one_clear_error(spec, message):
     with pytest.raises(DogError, match=message):
         parse_goal(spec, DIMS)
+
+
+# -- success from the goal ------------------------------------------------------------------------
+def _episodes(*paths, dims=("x", "y", "vx", "vy")):
+    """NaN-padded executed states [E, T+1, D] from xy paths of different lengths."""
+    import numpy as np
+
+    t = max(len(p) for p in paths)
+    out = np.full((len(paths), t, len(dims)), np.nan)
+    for e, p in enumerate(paths):
+        out[e, : len(p), :2] = p
+        out[e, : len(p), 2:] = 0.0
+    return out
+
+
+def test_each_term_says_how_an_executed_episode_satisfies_it():
+    import numpy as np
+
+    dims = ("x", "y", "vx", "vy")
+    through = [(3, 3), (4.8, 4.8), (3, 3)]  # passes (5, 5) within 0.5 but ends far
+    stops = [(3, 3), (4, 4), (5.1, 5.0)]
+    short = [(3, 3), (3.5, 3)]
+    st = _episodes(through, stops, short)
+    assert parse_goal("reach:x=5,y=5", dims).satisfied(st).tolist() == [True, True, False]  # at some step
+    assert parse_goal("reach:x=5,y=5,tol=0.2", dims).satisfied(st).tolist() == [False, True, False]
+    assert parse_goal("partial:x=5", dims).satisfied(st).tolist() == [False, True, False]  # at the end
+    assert parse_goal("avoid:circle,cx=4,cy=4,r=0.3", dims).satisfied(st).tolist() == [True, False, True]
+    heading = _episodes([(3, 3), (4.0, 2.0)], [(3, 3), (3.5, 2.5)], [(3, 3), (5.2, 3.2)])
+    # 1.41 m along right-bottom; only 0.71 m; 1.41 m along it but 50 degrees off
+    assert parse_goal("direction:dx=1,dy=-1", dims).satisfied(heading).tolist() == [True, False, False]
+    up = _episodes([(0, 2)] * 9 + [(0, 0)], [(0, 2)] * 8 + [(0, 0)] * 2)
+    assert parse_goal("above:y=1", dims).satisfied(up).tolist() == [True, False]  # 90% of the steps inside
+    for measure in ("maximize:x", "speed:sign=1", "follow:path=1 1|2 2", "expr:mean(x)", "path_length:sign=1"):
+        assert parse_goal(measure, dims).satisfied(st) is None and not parse_goal(measure, dims).tested
+    both = parse_goal("reach:x=5,y=5 ; avoid:circle,cx=4,cy=4,r=0.3 ; maximize:x", dims)
+    assert both.satisfied(st).tolist() == [True, False, False] and set(both.term_success(st)) == {"reach", "avoid"}
+    assert parse_goal("", dims).satisfied(st) is None
+    assert np.isnan(st[2, 2:, 0]).all()  # the short episode's padding is never read as a position
+
+
+def test_an_episode_arrives_once_every_terminal_term_has_held():
+    import numpy as np
+
+    dims = ("x", "y", "vx", "vy")
+    arrived = parse_goal("reach:x=1,y=1 ; partial:x=5 ; avoid:circle,cx=3,cy=3,r=1", dims).arrival()
+    at = lambda *xy: np.array([[x, y, 0.0, 0.0] for x, y in xy])  # noqa: E731
+    assert arrived(at((1, 1), (5, 3))).tolist() == [False, False]  # one term each
+    assert arrived(at((5, 1), (1, 1))).tolist() == [True, True]  # the other, later: both have held
+    assert parse_goal("maximize:x ; avoid:circle,cx=3,cy=3,r=1", dims).arrival() is None
+
+
+def test_obstacles_become_avoid_terms_once():
+    from dog_core.goals.obstacles import with_avoid_terms
+
+    dims = ("x", "y", "vx", "vy")
+    box = "box,x0=2.5,y0=1.8,x1=3.5,y1=4.2"
+    spec = with_avoid_terms("reach:x=5,y=3", [box, "circle,cx=1,cy=1,r=0.5"], "margin=0.25,w=20", dims)
+    goal = parse_goal(spec, dims)
+    avoids = [t for t in goal.terms if t.kind == "avoid"]
+    assert len(avoids) == 2 and all(t.margin == 0.25 and t.weight == 20 for t in avoids)
+    assert with_avoid_terms(spec, [box], "margin=0.25,w=20", dims) == spec  # already avoided: unchanged

@@ -34,12 +34,25 @@ class Evaluate(SceneFlags, SamplerFlags, AgentFlags):
     goal: str | None = None
     """a custom goal spec (runs one 'custom' scenario)"""
     obstacle: Annotated[tuple[str, ...], tyro.conf.UseAppendAction] = ()
-    """a solid obstacle spec (repeatable)"""
+    """a solid obstacle spec (repeatable); the planner is told of it by an avoid term with the
+    world's margin and weight"""
+    avoid_obstacles: bool = True
+    """add each solid obstacle's avoid term to the goal (--no-avoid-obstacles: physics only, for
+    experiments)"""
+    go_on: bool = False
+    """run every episode to --max-steps, even after its goal's reach/partial terms hold (default:
+    it ends on arrival)"""
     seed: int = 0
     method: Annotated[tuple[Literal["guided", "rank", "pd", "all"], ...], tyro.conf.UseAppendAction] = ()
     """guided (default), rank (unguided best-of-N), pd (the world's hand-written controller); repeatable"""
     scale: float | None = None
     """guidance scale for every scenario (default: each its own)"""
+    suite: Literal["random"] | None = None
+    """run a generated held-out suite instead of the scenarios: --cases per family, drawn from --seed"""
+    cases: int = 20
+    """with --suite: cases per family"""
+    families: str = "reach,obstacles,partial,heading,mix"
+    """with --suite: a comma list of the families to draw"""
     checkpoint: str | None = None
     json: str | None = None
     """write the metrics of every scenario here"""
@@ -56,6 +69,8 @@ def run(args: Evaluate) -> int:
 
     world = get_world(args.scene)
     scene = world.scene
+    if args.suite is not None:
+        return run_suite_command(args, world)
     if args.goal is not None or args.obstacle:
         default_scale = world.sampler_defaults().scale
         scenarios = [Scenario("custom", args.goal or "", tuple(args.obstacle), default_scale, "a custom goal")]
@@ -83,7 +98,19 @@ def run(args: Evaluate) -> int:
                 cfg = scenario_agent_config(sc, base, scene.state_dims, fixed)
                 t0 = time.perf_counter()
                 res = evaluate_scenario(
-                    world, planner, executor, sc, args.episodes, scaled, cfg, args.start, method, args.seed, recorder
+                    world,
+                    planner,
+                    executor,
+                    sc,
+                    args.episodes,
+                    scaled,
+                    cfg,
+                    args.start,
+                    method,
+                    args.seed,
+                    recorder,
+                    avoid_obstacles=args.avoid_obstacles,
+                    go_on=args.go_on,
                 )
                 m = res.metrics
                 m["seconds"] = time.perf_counter() - t0
@@ -126,4 +153,46 @@ def run(args: Evaluate) -> int:
             world.plot([r for r in results if r.method == methods[0]], args.plot)
     except OSError as e:
         raise DogError(f"cannot write results: {e}") from None
+    return 0
+
+
+def run_suite_command(args: Evaluate, world) -> int:
+    """`evaluate --suite random`: every case one episode, with the world's default settings."""
+    from dog_core.evaluation.suite import run_suite
+
+    if args.goal is not None or args.obstacle or args.scenario != "all" or args.start is not None:
+        raise DogError(
+            "--suite draws its own starts, goals and obstacles: give no --goal, --obstacle, --start or --scenario"
+        )
+    if args.cases < 1:
+        raise DogError(f"--cases must be >= 1, got {args.cases}")
+    families = tuple(f.strip() for f in args.families.split(",") if f.strip())
+    cases = world.suite_cases(families, args.cases, args.seed)
+    settings = args.sampler(world.sampler_defaults())
+    if args.scale is not None:
+        settings = replace(settings, scale=args.scale)
+    config, _ = args.agent(world.agent_defaults(), world.scene.state_dims)
+    _, planner, executor = load_models(args.checkpoint, world.scene)
+    t0 = time.perf_counter()
+    result = run_suite(world, planner, executor, cases, settings, config, args.seed, args.avoid_obstacles)
+    seconds = time.perf_counter() - t0
+    report = result.report()
+    version = cases[0].version
+    print(f"suite random v{version}, seed {args.seed}, {args.cases} cases per family, {seconds:.0f} s")
+    print("| family | cases | success | contact |\n|---|---|---|---|")
+    for fam, m in report["families"].items():
+        print(f"| {fam} | {m['cases']} | {100 * m['success_rate']:.0f}% | {100 * m['contact_rate']:.0f}% |")
+    report |= {
+        "scene": world.scene.name,
+        "suite": {"name": "random", "version": version, "seed": args.seed, "per_family": args.cases},
+        "settings": settings.__dict__,
+        "agent": config.__dict__,
+        "seconds": seconds,
+    }
+    write_json(args.json, report)
+    if args.plot:
+        try:
+            world.plot_suite(result, args.plot)
+        except OSError as e:
+            raise DogError(f"cannot write {args.plot}: {e.strerror}") from None
     return 0

@@ -248,7 +248,7 @@ def run_bench(
     """
     configs = configs or default_configs(samples)
     scenarios = world.scenarios()
-    measured = [n for n in world.bench_scenarios if scenarios[n].success is not None]
+    measured = [n for n in world.bench_scenarios if parse_goal(scenarios[n].goal, planner.state_dims).tested]
     base = world.agent_defaults()
     base = base if max_steps is None else replace(base, max_steps=max_steps)
     results = []

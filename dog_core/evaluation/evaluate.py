@@ -17,6 +17,7 @@ import numpy as np
 
 from dog_core.errors import DogError
 from dog_core.goals import parse_goal
+from dog_core.goals.obstacles import with_avoid_terms
 from dog_core.planning.agent import Agent, AgentConfig, Rollout
 from dog_core.planning.guided import SamplerSettings
 from dog_core.planning.planner import DiffusionPlanner
@@ -66,13 +67,23 @@ def evaluate_scenario(
     method: str = "guided",
     seed: int = 0,
     recorder: RerunRecorder | None = None,
+    avoid_obstacles: bool = True,
+    go_on: bool = False,
 ) -> EvaluationResult:
-    """E episodes of `scenario`; with a `recorder`, each is logged as `<scenario>/<method>/ep_NNN`."""
+    """E episodes of `scenario`; with a `recorder`, each is logged as `<scenario>/<method>/ep_NNN`.
+
+    Success is the goal's own test (`Goal.satisfied`), and no contact with a solid obstacle. Each
+    solid obstacle also becomes an avoid term with the world's margin and weight unless
+    `avoid_obstacles` is off; an episode ends once its goal's terminal terms hold (an arrival)
+    unless `go_on`."""
     if method not in METHODS:
         raise DogError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
     if episodes < 1:
         raise DogError(f"--episodes must be >= 1, got {episodes}")
-    goal = parse_goal(scenario.goal, planner.state_dims)
+    spec = scenario.goal
+    if avoid_obstacles and scenario.obstacles:
+        spec = with_avoid_terms(spec, scenario.obstacles, world.obstacle_avoid, planner.state_dims)
+    goal = parse_goal(spec, planner.state_dims)
     actor = executor
     if method == "pd":
         actor = world.pd_controller()
@@ -82,10 +93,7 @@ def evaluate_scenario(
         settings = replace(settings, scale=0.0)
     batch = world.episodes(episodes, seed, start, scenario.obstacles)
     agent = Agent(planner, actor, goal, settings, agent_config)
-    done_fn = None
-    if scenario.stop_on_success and scenario.success is not None:  # episodes end on arrival, like D4RL's maze2d
-        test = scenario.success
-        done_fn = lambda now: test(now[:, None, :])  # noqa: E731
+    done_fn = None if go_on else goal.arrival()
     names = None
     if recorder is not None:
         names = [f"{scenario.name}/{method}/ep_{k:03d}" for k in range(episodes)]
@@ -94,11 +102,12 @@ def evaluate_scenario(
             recorder.log_obstacles(shapes, 0, episode=None, where=f"world/{scenario.name}/{method}/obstacles")
     rollout = agent.run(batch, seed=seed, done_fn=done_fn, observer=recorder, episode_names=names)
     metrics = {
-        "goal": scenario.goal,
+        "goal": goal.to_spec(),
         "obstacles": list(scenario.obstacles),
         "method": method,
         "episodes": episodes,
-        "success_definition": scenario.description,
+        "description": scenario.description,
+        "ends_on_arrival": done_fn is not None,
         "obstacle_contact_rate": float(rollout.obstacle_contact.mean()),
         **latency_metrics(rollout),
         "plans_per_call": episodes * settings.samples,
@@ -109,10 +118,12 @@ def evaluate_scenario(
         "held_dims": [planner.state_dims[d] for d in agent_config.held_dims],
         "max_steps": agent_config.max_steps,
     }
-    if scenario.success is not None:
-        ok = scenario.success(rollout.states)
+    ok = goal.satisfied(rollout.states)
+    if ok is not None:
         if scenario.obstacles:
             ok = ok & ~rollout.obstacle_contact
         metrics["success_rate"] = float(ok.mean())
+        metrics["term_success_rate"] = {k: float(v.mean()) for k, v in goal.term_success(rollout.states).items()}
+        metrics["success"] = ok.tolist()
     metrics |= world.metrics(scenario, rollout, batch)
     return EvaluationResult(scenario, method, rollout, metrics)

@@ -2,8 +2,8 @@
 
 Grammar (the same on the command line and in the UI), terms separated by `;`:
 
-    reach:x=4,y=4[,at=any][,w=2]     goal as state (any subset of dims; at=any: closest step)
-    partial:x=5                      some dims to values, the rest free
+    reach:x=4,y=4[,at=any][,tol=0.5][,w=2]  goal as state (any subset of dims; at=any: closest step)
+    partial:x=5[,tol=0.3]            some dims to values, the rest free
     path_length:sign=1[,every=4]     +1 stay close, -1 move far (also: stay_close, move_far);
                                      every=k: measured through every k-th plan step
     speed:sign=1                     +1 slow (stay close), -1 fast (move far), by the velocity dims
@@ -14,12 +14,20 @@ Grammar (the same on the command line and in the UI), terms separated by `;`:
     expr:mean(x) - 0.5*y[-1][,w=..]  any checked expression of the named dims
 
 `w=` sets a term's weight (default 1).
+
+Success comes from the goal: each term says how an executed trajectory satisfies it (reach:
+within tol at some step; partial: within tol at the end; avoid: never inside the region;
+direction: the end 1 m or more along the heading, within 45 degrees; above/below: 90% of the
+steps inside), a goal succeeds when all its tested terms do, and an episode may end once every
+terminal term (reach, partial) has held.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from dog_core.errors import DogError
@@ -93,6 +101,42 @@ class Goal:
     def to_spec(self) -> str:
         return " ; ".join(t.to_spec() for t in self.terms)
 
+    @property
+    def tested(self) -> bool:
+        """Whether any weighted term has a pass/fail test (else the goal is measured, not passed)."""
+        return any(t.weight != 0.0 and type(t).satisfied is not GoalTerm.satisfied for t in self.terms)
+
+    def satisfied(self, states: np.ndarray) -> np.ndarray | None:
+        """Whether each executed episode [E, T+1, D] met every term that has a pass/fail test;
+        None where no term has one (a goal of measures only, or no goal)."""
+        tests = [ok for t in self.terms if t.weight != 0.0 and (ok := t.satisfied(states)) is not None]
+        return np.logical_and.reduce(tests) if tests else None
+
+    def term_success(self, states: np.ndarray) -> dict[str, np.ndarray]:
+        """Each tested term's per-episode pass/fail, by term name."""
+        out = {}
+        for name, t in zip(self.names, self.terms):
+            if t.weight != 0.0 and (ok := t.satisfied(states)) is not None:
+                out[name] = ok
+        return out
+
+    def arrival(self) -> Callable[[np.ndarray], np.ndarray] | None:
+        """A test of current states [E, D] that turns true once every terminal term (reach,
+        partial) has held at some step so far, for ending episodes on arrival; None if the goal has
+        no terminal term."""
+        terminal = [t for t in self.terms if t.terminal and t.weight != 0.0]
+        if not terminal:
+            return None
+        seen: list[np.ndarray | None] = [None] * len(terminal)
+
+        def arrived(now: np.ndarray) -> np.ndarray:
+            for k, t in enumerate(terminal):
+                hit = t.satisfied_now(now)
+                seen[k] = hit if seen[k] is None else seen[k] | hit
+            return np.logical_and.reduce(seen)
+
+        return arrived
+
 
 def _fields(kind: str, body: str) -> dict[str, str]:
     out: dict[str, str] = {}
@@ -165,9 +209,10 @@ def parse_term(text: str, dims: tuple[str, ...]) -> GoalTerm:
         )
     if kind in ("reach", "partial"):
         at = fields.pop("at", "end")
+        tol = _number(kind, "tol", fields.pop("tol")) if "tol" in fields else None
         targets = {k: _number(kind, k, v) for k, v in fields.items()}
         cls = Reach if kind == "reach" else Partial
-        return cls(targets=targets, at=at, dims=dims, weight=weight)
+        return cls(targets=targets, at=at, tol=tol, dims=dims, weight=weight)
     if kind in ("path_length", "stay_close", "move_far"):
         _check_keys(kind, fields, {"sign", "every"} if kind == "path_length" else {"every"})
         sign = {"stay_close": 1.0, "move_far": -1.0}.get(kind)

@@ -18,12 +18,20 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import ClassVar
 
+import numpy as np
 import torch
 
 from dog_core.errors import DogError
 from dog_core.shapes import Box, Circle, Shape
 
 Tensor = torch.Tensor
+
+
+def last_states(states: np.ndarray) -> np.ndarray:
+    """Each episode's last executed state [E, D] from NaN-padded states [E, T+1, D]."""
+    finite = np.isfinite(states[..., 0])
+    last = np.where(finite.any(1), finite.shape[1] - 1 - np.argmax(finite[:, ::-1], axis=1), 0)
+    return states[np.arange(len(states)), last]
 
 
 def _index(dims: tuple[str, ...], name: str) -> int:
@@ -39,6 +47,8 @@ class GoalTerm(ABC):
     kind: ClassVar[str] = ""
     weight_bounds: ClassVar[tuple[float, float]] = (0.0, 10.0)
     needs_history: ClassVar[bool] = False
+    terminal: ClassVar[bool] = False
+    """An episode may end once every terminal term of its goal is satisfied (an arrival)."""
     dims: tuple[str, ...] = field(repr=False, kw_only=True)
     weight: float = field(default=1.0, kw_only=True)
 
@@ -54,6 +64,15 @@ class GoalTerm(ABC):
     def params_spec(self) -> str:
         """The term's parameters in the spec grammar (without kind and weight)."""
 
+    def satisfied(self, states: np.ndarray) -> np.ndarray | None:
+        """Whether each executed episode [E, T+1, D] (NaN after it ended) satisfied the term, or
+        None where the term is a measure with no pass/fail (maximize, speed, follow, expr...)."""
+        return None
+
+    def satisfied_now(self, states: np.ndarray) -> np.ndarray:
+        """For a terminal term: whether each current state [E, D] satisfies it."""
+        raise NotImplementedError(f"{self.kind} is not a terminal term")
+
     def to_spec(self) -> str:
         params = self.params_spec()
         w = "" if self.weight == 1.0 else f"w={self.weight:g}"
@@ -66,8 +85,12 @@ class Reach(GoalTerm):
     """Squared distance of the named dims to their targets: at the plan's end, or its closest step."""
 
     kind: ClassVar[str] = "reach"
+    terminal: ClassVar[bool] = True
+    default_tol: ClassVar[float] = 0.5
     targets: dict[str, float] = field(default_factory=dict)
     at: str = "end"
+    tol: float | None = None
+    """Distance within which the named dims count as reached (default 0.5; partial: 0.3)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -75,6 +98,8 @@ class Reach(GoalTerm):
             raise DogError(f"{self.kind} needs at least one dim=value, e.g. {self.kind}:x=4,y=4")
         if self.at not in ("end", "any"):
             raise DogError(f"{self.kind}: at must be 'end' or 'any', got {self.at!r}")
+        if self.tol is not None and not (self.tol > 0 and math.isfinite(self.tol)):
+            raise DogError(f"{self.kind}: tol must be a positive distance, got {self.tol:g}")
         self._idx = [_index(self.dims, d) for d in self.targets]
         self._val = torch.tensor(list(self.targets.values()), dtype=torch.float32)
 
@@ -84,14 +109,34 @@ class Reach(GoalTerm):
 
     def params_spec(self) -> str:
         s = ",".join(f"{k}={v:g}" for k, v in self.targets.items())
-        return s + ("" if self.at == "end" else f",at={self.at}")
+        s += "" if self.at == "end" else f",at={self.at}"
+        return s + ("" if self.tol is None else f",tol={self.tol:g}")
+
+    @property
+    def tolerance(self) -> float:
+        return self.default_tol if self.tol is None else self.tol
+
+    def _distance(self, states: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(states[..., self._idx] - self._val.numpy(), axis=-1)
+
+    def satisfied_now(self, states: np.ndarray) -> np.ndarray:
+        return self._distance(states) < self.tolerance
+
+    def satisfied(self, states: np.ndarray) -> np.ndarray:
+        """Reached: within the tolerance at some executed step."""
+        return np.nan_to_num(self._distance(states), nan=np.inf).min(axis=1) < self.tolerance
 
 
 @dataclass
 class Partial(Reach):
-    """Some dims to values, the rest free (the paper's partial goal, e.g. x -> 5 whatever y is)."""
+    """Some dims to values, the rest free (the paper's partial goal, e.g. x -> 5 whatever y is).
+    Satisfied when the dims are within the tolerance (0.3) at the episode's end."""
 
     kind: ClassVar[str] = "partial"
+    default_tol: ClassVar[float] = 0.3
+
+    def satisfied(self, states: np.ndarray) -> np.ndarray:
+        return self._distance(last_states(states)) <= self.tolerance
 
 
 @dataclass
@@ -164,6 +209,10 @@ class Speed(GoalTerm):
         return f"sign={self.sign:g}"
 
 
+MIN_PROGRESS = 1.0
+"""Metres a `direction` goal's end must lie along its heading from the start to count as done."""
+
+
 @dataclass
 class Direction(GoalTerm):
     """Minus the displacement from the plan's start along a direction (e.g. right-bottom): of its
@@ -194,6 +243,13 @@ class Direction(GoalTerm):
 
     def params_spec(self) -> str:
         return f"dx={self.dx:g},dy={self.dy:g}" + (",at=mean" if self.at == "mean" else "")
+
+    def satisfied(self, states: np.ndarray) -> np.ndarray:
+        """Headed that way: the end at least `MIN_PROGRESS` m from the start along the heading and
+        within 45 degrees of it."""
+        d = last_states(states)[:, self._idx] - states[:, 0, self._idx]
+        along = d @ self._u.numpy()
+        return (along >= MIN_PROGRESS) & (along >= np.cos(np.pi / 4) * np.linalg.norm(d, axis=-1))
 
 
 @dataclass
@@ -246,6 +302,12 @@ class Avoid(GoalTerm):
         extra = "" if self.form == "smooth" else f",form={self.form}"
         extra += "" if self.margin == 0.1 else f",margin={self.margin:g}"
         return self.shape.to_spec() + extra
+
+    def satisfied(self, states: np.ndarray) -> np.ndarray:
+        """Kept out: no executed position inside the region. (A solid obstacle's contact with the
+        agent's body is the env's test, which evaluation adds.)"""
+        xy = torch.from_numpy(np.nan_to_num(states[..., self._idx], nan=1e9).astype(np.float64))
+        return (self.signed_distance(xy) > 0).all(dim=1).numpy()
 
 
 @dataclass
@@ -301,6 +363,10 @@ class Extremize(GoalTerm):
         return self.dim
 
 
+BOUND_SHARE = 0.9
+"""The share of executed steps an `above`/`below` goal must keep inside its level."""
+
+
 @dataclass
 class Bound(GoalTerm):
     """above / below: the plan's mean squared excess past a level of one dim, zero inside it.
@@ -330,6 +396,13 @@ class Bound(GoalTerm):
 
     def params_spec(self) -> str:
         return f"{self.dim}={self.level:g}"
+
+    def satisfied(self, states: np.ndarray) -> np.ndarray:
+        """Kept inside: at least `BOUND_SHARE` of the executed steps on the asked side of the level."""
+        v = states[..., self._i]
+        steps = np.isfinite(v).sum(1)
+        inside = np.nan_to_num(self.sign * (v - self.level), nan=-1.0) >= 0
+        return inside.sum(1) >= BOUND_SHARE * np.maximum(steps, 1)
 
 
 @dataclass

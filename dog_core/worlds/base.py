@@ -9,7 +9,6 @@ scene it serves and registers them in the registry.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -98,12 +97,8 @@ class Scenario:
     scale: float = 0.1
     """Guidance scale it is measured with unless `--scale` says otherwise."""
     description: str = ""
-    """One line saying what it asks and what success means, for the tables and the JSON."""
-    success: Callable[[np.ndarray], np.ndarray] | None = field(default=None, compare=False)
-    """Per-episode success from the executed states [E, T+1, D] (NaN-padded), or None where the
-    scenario has no pass/fail test."""
-    stop_on_success: bool = False
-    """End an episode as soon as its success test holds on the current state (arrival)."""
+    """One line saying what it asks, for the tables and the JSON. Success is the goal's own test
+    (`Goal.satisfied`): no scenario has a rule of its own."""
     target: tuple[float, ...] | None = None
     """The point whose final distance is reported, where there is one."""
     agent: dict[str, Any] = field(default_factory=dict, compare=False)
@@ -125,6 +120,8 @@ class World(Protocol):
 
     scene: Scene
     draw: DrawSpec
+    obstacle_avoid: str
+    """The avoid term's parameters (margin, weight) every solid obstacle adds to a goal."""
     bench_scenarios: tuple[str, ...]
     """The scenarios `bench` times (the first) and scores (those with a success test)."""
     reward_table: Any | None
@@ -172,6 +169,15 @@ class World(Protocol):
 
     def generate_command(self, dataset_id: str) -> str | None:
         """The command that makes `dataset_id`, if this world makes it."""
+
+    def suite_cases(self, families: tuple[str, ...], per_family: int, seed: int) -> list:
+        """A generated held-out suite (`evaluate --suite random`), or a one-line refusal saying why not."""
+
+    def suite_episodes(self, cases: list) -> EpisodeBatch:
+        """One episode per suite case, each with its own start and solid obstacles."""
+
+    def plot_suite(self, result: Any, path: str) -> None:
+        """The figure of a suite's failures."""
 
     def pd_controller(self) -> Any | None:
         """A hand-written controller to compare the learned executor with (`--method pd`), or None."""

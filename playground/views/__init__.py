@@ -18,7 +18,8 @@ own state exists, and provides:
 - `anchor()` (read under the session's lock when a plan starts: what its drawing is placed from),
   `draw_static()`, `draw_goal()` (on every goal or setting change), `draw_plan(plan, anchor)`
   (returns the status line), `draw_state(terminated)` (after every env step), `plot(t)` (its plots at the times t);
-- `stop(terminated)`: why a rollout ends here, as (reason, notification colour), or None;
+- `stop(terminated)`: why a rollout ends here, as (reason, notification colour), or None (the
+  session itself ends it on arrival, when the goal's terminal terms hold);
 - `on_reset()`: back at the start state;
 - `initial_scenario()`: the scenario its initial preset shows, whose agent settings the session
   applies before the first plan (the hopper opens on faster: replan every 2, vx held).

@@ -4,7 +4,7 @@ The Goal folder holds the term rows (playground/goal_rows.py: the one source of 
 target, the obstacles and the path), a preset per scenario and the spec text; the Draw folder says
 what a click on the floor adds. The scene shows the agent and its trail, the target, obstacles and
 waypoints with drag handles, and the plan distribution as one fan of line segments coloured by
-energy. A rollout stops when the agent is within `REACHED` of the target.
+energy. A rollout stops on arrival: when the goal's reach (or partial) terms hold, as in `evaluate`.
 """
 
 from __future__ import annotations
@@ -59,7 +59,6 @@ PREVIEW = SamplerSettings(method="ddim", steps=3, scale=0.3, through_model=False
 0.5 of the target in 92% of 24 open-loop tries from the maze centre, against 79% at its scale),
 drawn at once, then by the Sampler panel's settings, which replace it unless a newer request
 came in first. Seeded, so a preview is the same for the same state and goal."""
-REACHED = 0.5
 """A rollout ends when the agent is this close (m) to the target."""
 
 
@@ -125,11 +124,7 @@ class MazeView(MazeGoalPanel):
         return shape.distance(float(state[0]), float(state[1])) < PARTICLE_RADIUS
 
     def stop(self, terminated: bool) -> tuple[str, str] | None:
-        target = gr.target_of(self.rows, self.dims)
-        state = self.session.state
-        if target is not None and float(np.hypot(state[0] - target[0], state[1] - target[1])) < REACHED:
-            return "target reached", "green"
-        return None
+        return None  # the maze ends a rollout only on arrival, the session's test of the goal
 
     # -- drawing -------------------------------------------------------------------------------
     def build_run_controls(self) -> None:

@@ -237,7 +237,7 @@ class MazeGoalPanel:
                 "Not added", f"{shape.to_spec()} would cover the agent.", auto_close_seconds=4.0, color="red"
             )
             return
-        self._edit_rows(lambda rows: gr.with_obstacle(rows, shape))
+        self._edit_rows(lambda rows: gr.with_obstacle(rows, shape, self.world.obstacle_avoid))
 
     def _on_drag(self, key: str, handle) -> None:
         """Move the target or obstacle `key` to where its gizmo is; refuse spots it cannot go."""

@@ -58,6 +58,8 @@ class HopperWorld:
         self.draw = DrawSpec(floor_dims=None, view="hopper")
         self.reward_table = RewardTable()
 
+    obstacle_avoid = ""
+    """The avoid term every solid obstacle adds to a goal (the zero-shot and hybrid scenarios' own)."""
     bench_scenarios = ("faster",)
     """The scenarios `bench` times (the first) and scores (those with a success test)."""
 
@@ -115,6 +117,17 @@ class HopperWorld:
 
         view = HopperRecordingView(self.make_env().unwrapped.model, self.scene.dt)
         return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles)
+
+    def suite_cases(self, families: tuple[str, ...], per_family: int, seed: int) -> list:
+        raise no_such(
+            self.scene.name, "--suite", "the generated suite places starts, targets and obstacles on a floor plan"
+        )
+
+    def suite_episodes(self, cases: list):
+        raise no_such(self.scene.name, "--suite", "it has no generated suite")
+
+    def plot_suite(self, result, path: str) -> None:
+        raise no_such(self.scene.name, "--suite", "it has no generated suite")
 
     def pd_controller(self) -> None:
         return None

@@ -91,3 +91,55 @@ def plot_results(results: list, layout: MazeLayout, path: str, drawn: int = 10) 
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_suite_failures(result, layout: MazeLayout, path: str, most: int = 12) -> None:
+    """The failed cases of a suite (up to `most`): walls, obstacles, start (green), target (red
+    cross), the executed path, each titled with its family and goal."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle as CirclePatch
+    from matplotlib.patches import Rectangle
+
+    from dog_core.shapes import Circle, parse_shape
+
+    failed = [k for k in range(len(result.cases)) if not result.success[k]][:most]
+    cols = max(1, min(4, len(failed)))
+    rows = max(1, (len(failed) + cols - 1) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows), squeeze=False)
+    for ax, k in zip(axes.flat, failed):
+        case = result.cases[k]
+        for i, j in zip(*layout.walls.nonzero()):
+            ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, color="0.35"))
+        for spec in case.obstacles:
+            s = parse_shape(spec)
+            patch = (
+                CirclePatch((s.cx, s.cy), s.r, color="tab:orange", alpha=0.7)
+                if isinstance(s, Circle)
+                else Rectangle((s.x0, s.y0), s.x1 - s.x0, s.y1 - s.y0, color="tab:orange", alpha=0.7)
+            )
+            ax.add_patch(patch)
+        st = result.rollout.states[k]
+        ax.plot(st[:, 0], st[:, 1], lw=1.2)
+        ax.scatter([case.start[0]], [case.start[1]], marker="*", s=120, c="limegreen", edgecolors="k", zorder=4)
+        for term in case.goal.split(";"):
+            if term.strip().startswith("reach:"):
+                kv = dict(p.split("=") for p in term.split(":", 1)[1].split(",") if "=" in p)
+                ax.scatter([float(kv["x"])], [float(kv["y"])], marker="x", s=80, c="red", zorder=4)
+        contact = " (touched)" if result.contact[k] else ""
+        ax.set_title(f"{case.family}{contact}\n" + "\n".join(textwrap.wrap(case.goal, 40)), fontsize=7)
+        r, c = layout.shape
+        ax.set_xlim(-0.5, r - 0.5)
+        ax.set_ylim(-0.5, c - 0.5)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    for ax in list(axes.flat)[len(failed) :]:
+        ax.axis("off")
+    if not failed:
+        axes.flat[0].text(0.5, 0.5, "no failures", ha="center", va="center")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

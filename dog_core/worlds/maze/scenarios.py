@@ -1,4 +1,6 @@
-"""The paper's maze scenarios (its maze figure), each a goal spec, solid obstacles and a success test.
+"""The paper's maze scenarios (its maze figure), each a goal spec and solid obstacles; success is
+the goal's own test (reach: within 0.5 at some step; partial: within 0.3 at the end; direction:
+the end 1 m or more to the right-bottom; every solid obstacle untouched).
 
 Each scenario carries the agent settings it was measured with (`Scenario.agent`): warm-started
 replans for all but move-faraway and the unguided baseline, whose warm plans carry each replan's
@@ -12,43 +14,17 @@ cells. "Right-bottom" is +x, -y as the figure draws it (x to the right, y up).
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from dog_core.worlds.base import Scenario, pick_scenarios
 
 PAPER_START = (3.0, 3.0)
-BASE_SCALE = 0.1
-"""A sampler configuration's guidance scale is relative to this: with scale s, each scenario runs at
-s * scenario.scale / BASE_SCALE (the bench's rows, the playground's presets)."""
-SUCCESS_RADIUS = 0.5
 
 
 def final_positions(states: np.ndarray) -> np.ndarray:
     """Each episode's last finite xy, [E, 2] (x, y are the maze state's first two dims)."""
     last = np.array([np.max(np.nonzero(np.isfinite(s[:, 0]))[0]) for s in states])
     return states[np.arange(len(states)), last, :2]
-
-
-def reached(x: float, y: float) -> Callable[[np.ndarray], np.ndarray]:
-    """Success: the final position within `SUCCESS_RADIUS` of (x, y)."""
-    return lambda states: np.linalg.norm(final_positions(states) - np.array([x, y]), axis=-1) < SUCCESS_RADIUS
-
-
-def x_within(x: float, tol: float = 0.3) -> Callable[[np.ndarray], np.ndarray]:
-    """Success: the final x within `tol` of `x`."""
-    return lambda states: np.abs(final_positions(states)[:, 0] - x) <= tol
-
-
-def right_bottom_of(x: float, y: float) -> Callable[[np.ndarray], np.ndarray]:
-    """Success: the final position right of and below (x, y)."""
-
-    def test(states: np.ndarray) -> np.ndarray:
-        xy = final_positions(states)
-        return (xy[:, 0] > x) & (xy[:, 1] < y)
-
-    return test
 
 
 # The impassable cells of the zero-shot case: cells (4, 3) and (4, 4), between the start and the goal.
@@ -65,8 +41,6 @@ SCENARIOS: dict[str, Scenario] = {
             "reach:x=5,y=5,at=any",
             target=(5.0, 5.0),
             description="distance to (5, 5) < 0.5 (the episode ends on arrival)",
-            success=reached(5.0, 5.0),
-            stop_on_success=True,
         ),
         Scenario("stay-close", "speed:sign=1", description="none: compare path length with unintentional", scale=0.3),
         Scenario(
@@ -79,23 +53,18 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario(
             "direction",
             "direction:dx=1,dy=-1,at=mean",
-            description="final position in the right-bottom quadrant (x > 3, y < 3)",
-            success=right_bottom_of(*PAPER_START),
+            description="the end at least 1 m to the right-bottom of the start, within 45 degrees",
             scale=0.3,
         ),
         Scenario(
             "partial-x1",
             "partial:x=1,at=any",
             description="|x - 1| <= 0.3 (the episode ends on arrival)",
-            success=x_within(1.0),
-            stop_on_success=True,
         ),
         Scenario(
             "partial-x5",
             "partial:x=5,at=any",
             description="|x - 5| <= 0.3 (the episode ends on arrival)",
-            success=x_within(5.0),
-            stop_on_success=True,
         ),
         Scenario(
             "zero-shot",
@@ -103,8 +72,6 @@ SCENARIOS: dict[str, Scenario] = {
             obstacles=(ZERO_SHOT_BOX,),
             target=(5.0, 3.0),
             description="distance to (5, 3), behind impassable cells, < 0.5 without touching them",
-            success=reached(5.0, 3.0),
-            stop_on_success=True,
             scale=0.3,
         ),
         Scenario(
@@ -113,8 +80,6 @@ SCENARIOS: dict[str, Scenario] = {
             obstacles=(HYBRID_FIRE,),
             target=(5.0, 5.0),
             description="distance to (5, 5) < 0.5 without touching the fire at (4, 4)",
-            success=reached(5.0, 5.0),
-            stop_on_success=True,
         ),
     )
 }

@@ -45,6 +45,8 @@ class MazeWorld:
         )
         self.draw = DrawSpec(floor_dims=("x", "y"), view="maze")
 
+    obstacle_avoid = "margin=0.25,w=20"
+    """The avoid term every solid obstacle adds to a goal (the zero-shot and hybrid scenarios' own)."""
     bench_scenarios = ("to-destination", "zero-shot")
     """The scenarios `bench` times (the first) and scores (those with a success test)."""
 
@@ -79,13 +81,31 @@ class MazeWorld:
         return SCENARIOS
 
     def check_goal(self, goal_spec: str, obstacles: tuple[str, ...]) -> None:
-        for spec in obstacles:
-            parse_shape(spec)
+        """Refuse a target off the free floor or inside a solid obstacle, and a partial goal no free
+        cell can meet: goals whose terms can never hold together, named in one line."""
+        shapes = [(spec, parse_shape(spec)) for spec in obstacles]
+        free = np.array(self.layout.free_cells, dtype=np.float64)
         for term in parse_goal(goal_spec, self.scene.state_dims).terms:
-            if isinstance(term, Reach) and {"x", "y"} <= set(term.targets):
+            if not isinstance(term, Reach):
+                continue
+            if {"x", "y"} <= set(term.targets):
                 tx, ty = term.targets["x"], term.targets["y"]
                 if not self.layout.is_free_point(tx, ty):
                     raise DogError(f"target ({tx:g}, {ty:g}) of {term.to_spec()!r} is outside the maze's free space")
+                for spec, shape in shapes:
+                    if shape.distance(tx, ty) < 0:
+                        raise DogError(
+                            f"{term.to_spec()!r} and the solid obstacle {spec!r} can never both hold: the target "
+                            f"({tx:g}, {ty:g}) is inside it"
+                        )
+            for dim in ("x", "y"):
+                if dim in term.targets:
+                    lo, hi = free[:, "xy".index(dim)].min() - 0.5, free[:, "xy".index(dim)].max() + 0.5
+                    if not lo <= term.targets[dim] <= hi:
+                        raise DogError(
+                            f"{term.to_spec()!r} asks {dim} = {term.targets[dim]:g}, outside the maze's free "
+                            f"floor ({dim} in {lo:g}..{hi:g})"
+                        )
 
     def metrics(self, scenario: Scenario, rollout: Rollout, batch) -> dict:
         return maze_metrics(scenario, rollout)
@@ -102,6 +122,22 @@ class MazeWorld:
 
         view = MazeRecordingView(PointMazeEnv(self.layout).model, self.layout.bounds, trail_every)
         return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles)
+
+    def suite_cases(self, families: tuple[str, ...], per_family: int, seed: int) -> list:
+        """The generated held-out suite (`dog_core/worlds/maze/suite.py`) on this layout."""
+        from dog_core.worlds.maze.suite import random_cases
+
+        return random_cases(self.layout, families, per_family, seed)
+
+    def suite_episodes(self, cases: list) -> MazeEpisodes:
+        """One episode per case, each with its own solid obstacles."""
+        envs = [PointMazeEnv(self.layout, obstacles=list(c.obstacles)) for c in cases]
+        return MazeEpisodes(envs, np.array([[*c.start, 0.0, 0.0] for c in cases]))
+
+    def plot_suite(self, result, path: str) -> None:
+        from dog_core.worlds.maze.metrics import plot_suite_failures
+
+        plot_suite_failures(result, self.layout, path)
 
     def pd_controller(self) -> PDController:
         return PDController()
