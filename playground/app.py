@@ -27,7 +27,7 @@ def load_models(directory, hint: str):
     torch op. Why: once the main thread has entered one of torch's OpenMP (libgomp) parallel regions,
     torch on every other thread runs ~2.5x slower here, and the sessions plan on worker threads
     (measured: one 64-plan DDIM-10 plan 450 ms on a worker after a single small matmul on the main
-    thread, against 150-200 ms without; README, "Interactive-rate replanning")."""
+    thread, against 150-200 ms without; docs/benchmarks.md)."""
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="load-models") as pool:
         return pool.submit(
             lambda: (DiffusionPlanner.load(directory, hint=hint), load_executor(directory, hint=hint))
@@ -54,7 +54,7 @@ class PlaygroundConfig:
     """torch's intra-op threads for planning; None: one per core but one, left to the browser (`default_threads`)."""
     shadows: bool = False
     """Let the default lights cast shadows. Off by default: a page rendered without a GPU (chromium
-    falls back to software WebGL) spends ~60 ms more per frame on the shadow passes (README)."""
+    falls back to software WebGL) spends ~60 ms more per frame on the shadow passes (docs/benchmarks.md)."""
 
     def check(self) -> None:
         """A one-line DogError for a value no server can use (not `__post_init__`: tyro would catch

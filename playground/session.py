@@ -198,6 +198,9 @@ class Session(RolloutControls):
         warm = self.running and agent.config.warm_start
         with self.shared.plan_lock:  # the model is shared; torch threads are better used by one call
             plan = agent.plan(state[None], step, history=history, seed=None, warm=warm)
+        with self.lock:
+            if self.agent is not agent:  # Reset while it was planning: the plan is for a finished episode
+                return
         agent.follow(plan, step)
         with self.lock:
             self.last_latency_ms = plan.seconds * 1000
@@ -324,13 +327,15 @@ class Session(RolloutControls):
         self.view.draw_state(terminated)
         if self.env_step % self.view.plot_every == 0:
             self._plot(energies)
-        return self.view.stop(terminated) or self._arrived(agent.goal)
+        return self.view.stop(terminated) or self._arrived(agent)
 
-    def _arrived(self, goal) -> tuple[str, str] | None:
-        """The goal's own arrival test, as `evaluate` ends an episode: every terminal term (reach,
-        partial) holds at the current state."""
-        terminal = [t for t in goal.terms if t.terminal and t.weight != 0.0]
-        if terminal and all(bool(t.satisfied_now(self.state[None])[0]) for t in terminal):
+    def _arrived(self, agent: Agent) -> tuple[str, str] | None:
+        """The goal's own arrival test (`Goal.arrival`), as `evaluate` ends an episode: every
+        terminal term has held since the goal was set (a new goal or a reset starts it afresh)."""
+        key = (id(agent), agent.goal_version)
+        if getattr(self, "_arrival_key", None) != key:
+            self._arrival_key, self._arrival = key, agent.goal.arrival()
+        if self._arrival is not None and bool(self._arrival(self.state[None])[0]):
             return "target reached", "green"
         return None
 

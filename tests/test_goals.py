@@ -272,7 +272,8 @@ def test_an_episode_arrives_once_every_terminal_term_has_held():
     arrived = parse_goal("reach:x=1,y=1 ; partial:x=5 ; avoid:circle,cx=3,cy=3,r=1", dims).arrival()
     at = lambda *xy: np.array([[x, y, 0.0, 0.0] for x, y in xy])  # noqa: E731
     assert arrived(at((1, 1), (5, 3))).tolist() == [False, False]  # one term each
-    assert arrived(at((5, 1), (1, 1))).tolist() == [True, True]  # the other, later: both have held
+    # the reach has held and the partial holds now; the partial held before but not now
+    assert arrived(at((5, 1), (1, 1))).tolist() == [True, False]
     assert parse_goal("maximize:x ; avoid:circle,cx=3,cy=3,r=1", dims).arrival() is None
 
 
@@ -286,3 +287,14 @@ def test_obstacles_become_avoid_terms_once():
     avoids = [t for t in goal.terms if t.kind == "avoid"]
     assert len(avoids) == 2 and all(t.margin == 0.25 and t.weight == 20 for t in avoids)
     assert with_avoid_terms(spec, [box], "margin=0.25,w=20", dims) == spec  # already avoided: unchanged
+
+
+def test_a_partial_term_arrives_only_while_it_holds():
+    import numpy as np
+
+    dims = ("x", "y", "vx", "vy")
+    arrived = parse_goal("partial:x=1 ; reach:x=5,y=5", dims).arrival()
+    at = lambda x, y: np.array([[x, y, 0.0, 0.0]])  # noqa: E731
+    assert not arrived(at(1, 3))[0]  # partial holds, reach not yet
+    assert not arrived(at(5, 5))[0]  # reach now, but the partial no longer holds: its test is the end
+    assert arrived(at(1, 3))[0]  # partial holds again, and reach has held

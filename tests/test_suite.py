@@ -89,3 +89,22 @@ def test_the_suite_from_the_command_line(tmp_path):
         timeout=120,
     )
     assert r.returncode == 2 and r.stderr.strip().startswith("error: --suite is not for hopper")
+
+
+@pytest.mark.parametrize(
+    "flags, needle",
+    [
+        (["--method", "rank"], "--method: not for --suite"),
+        (["--go-on"], "--go-on: not for --suite"),
+        (["--families", " , "], "--families is empty"),
+        (["--goal", "reach:x=1,y=1"], "--suite draws its own"),
+    ],
+)
+def test_the_suite_refuses_flags_it_would_ignore(flags, needle):
+    r = subprocess.run(
+        [sys.executable, "-m", "dog_core", "evaluate", "--suite", "random", "--cases", "1", *flags],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -111,3 +111,28 @@ def test_one_closed_loop_episode_recorded_and_read_back(trained, tmp_path):
     assert rows[f"/world/{name}/plans"] == len(res.rollout.plan_seconds)
     assert any(p.startswith(f"/world/{name}/") and p != f"/world/{name}/plans" for p in rows)  # the agent drawn
     assert any(static.get(p) for p in rows if p.startswith("/world/")), "no static scene"
+
+
+@pytest.mark.parametrize("world", list(worlds().values()), ids=lambda w: w.scene.name)
+def test_every_scene_has_scenarios_it_can_run(world):
+    """Every scene's default start and named scenarios pass its own checks (no target in a wall)."""
+    world.start_state(None)
+    assert any(sc.goal for sc in world.scenarios().values())
+    for sc in world.scenarios().values():
+        world.check_goal(sc.goal, sc.obstacles)
+    assert set(world.bench_scenarios) <= set(world.scenarios()) and world.bench_scenarios
+
+
+def test_an_agent_runs_episode_after_episode(trained):
+    from dataclasses import replace
+
+    from dog_core.planning.agent import Agent
+
+    world, planner, executor = trained
+    sc = goal_scenario(world)
+    settings = SamplerSettings(samples=2, method="ddim", steps=2, scale=sc.scale)
+    agent = Agent(planner, executor, parse_goal(sc.goal, world.scene.state_dims), settings)
+    agent.config = replace(world.agent_defaults(), max_steps=8)
+    for seed in (0, 1):  # the second run starts afresh: nothing followed from the first
+        out = agent.run(world.episodes(1, seed), seed=seed)
+        assert np.isfinite(out.states[0, 0]).all() and len(out.plan_seconds) >= 1

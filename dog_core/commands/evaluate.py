@@ -76,7 +76,8 @@ def run(args: Evaluate) -> int:
         scenarios = [Scenario("custom", args.goal or "", tuple(args.obstacle), default_scale, "a custom goal")]
     else:
         scenarios = pick_scenarios(world.scenarios(), args.scenario)
-    methods = list(METHODS) if "all" in args.method else list(dict.fromkeys(args.method or ("guided",)))
+    available = [m for m in METHODS if m != "pd" or world.pd_controller() is not None]
+    methods = available if "all" in args.method else list(dict.fromkeys(args.method or ("guided",)))
     if "pd" in methods and world.pd_controller() is None:
         raise DogError(f"--method pd: scene {scene.name!r} has no hand-written controller to compare with")
     if args.start is not None:
@@ -164,9 +165,15 @@ def run_suite_command(args: Evaluate, world) -> int:
         raise DogError(
             "--suite draws its own starts, goals and obstacles: give no --goal, --obstacle, --start or --scenario"
         )
+    unused = [f for f, v in (("--method", args.method), ("--go-on", args.go_on), ("--record", args.record)) if v]
+    unused += ["--trajectories"] if args.trajectories else []
+    if unused:
+        raise DogError(f"{', '.join(unused)}: not for --suite, which runs every case once, guided, ending on arrival")
     if args.cases < 1:
         raise DogError(f"--cases must be >= 1, got {args.cases}")
     families = tuple(f.strip() for f in args.families.split(",") if f.strip())
+    if not families:
+        raise DogError("--families is empty: name at least one family")
     cases = world.suite_cases(families, args.cases, args.seed)
     settings = args.sampler(world.sampler_defaults())
     if args.scale is not None:

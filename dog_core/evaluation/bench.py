@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dog_core.evaluation.evaluate import evaluate_scenario
+from dog_core.evaluation.evaluate import evaluate_scenario, scenario_agent_config
 from dog_core.goals import parse_goal
 from dog_core.planning.agent import Agent
 from dog_core.planning.guided import SamplerSettings, sample_plans
@@ -248,7 +248,8 @@ def run_bench(
     """
     configs = configs or default_configs(samples)
     scenarios = world.scenarios()
-    measured = [n for n in world.bench_scenarios if parse_goal(scenarios[n].goal, planner.state_dims).tested]
+    dims = planner.state_dims
+    measured = [n for n in world.bench_scenarios if parse_goal(scenarios[n].goal, dims).tested]
     base = world.agent_defaults()
     base = base if max_steps is None else replace(base, max_steps=max_steps)
     results = []
@@ -262,7 +263,7 @@ def run_bench(
                 sc = scenarios[name]
                 scale = cfg.settings.scale * sc.scale / BASE_SCALE
                 settings = replace(cfg.settings, samples=world.sampler_defaults().samples, scale=scale)
-                agent_cfg = replace(base, warm_start=cfg.warm_start)
+                agent_cfg = scenario_agent_config(sc, replace(base, warm_start=cfg.warm_start), dims, {"warm_start"})
                 t1 = time.perf_counter()
                 out = evaluate_scenario(world, planner, executor, sc, n_ep, settings, agent_cfg)
                 res.success[name] = out.metrics["success_rate"]

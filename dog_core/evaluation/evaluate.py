@@ -72,7 +72,8 @@ def evaluate_scenario(
 ) -> EvaluationResult:
     """E episodes of `scenario`; with a `recorder`, each is logged as `<scenario>/<method>/ep_NNN`.
 
-    Success is the goal's own test (`Goal.satisfied`), and no contact with a solid obstacle. Each
+    Success is the goal's own test (`Goal.satisfied`), no contact with a solid obstacle, and no
+    early end by the world (a fall). Each
     solid obstacle also becomes an avoid term with the world's margin and weight unless
     `avoid_obstacles` is off; an episode ends once its goal's terminal terms hold (an arrival)
     unless `go_on`."""
@@ -120,6 +121,7 @@ def evaluate_scenario(
     }
     ok = goal.satisfied(rollout.states)
     if ok is not None:
+        ok = ok & ~rollout.terminated  # the world ended the episode early (the hopper fell): no goal met
         if scenario.obstacles:
             ok = ok & ~rollout.obstacle_contact
         metrics["success_rate"] = float(ok.mean())

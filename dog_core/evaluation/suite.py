@@ -70,4 +70,5 @@ def run_suite(
     rollout = agent.run(batch, seed=seed, done_fn=goal.arrival())
     solid = np.array([bool(c.obstacles) for c in cases])
     contact = rollout.obstacle_contact & solid
-    return SuiteResult(cases, specs, rollout, goal.satisfied(rollout.states) & ~contact, contact)
+    ok = goal.satisfied(rollout.states) & ~contact & ~rollout.terminated
+    return SuiteResult(cases, specs, rollout, ok, contact)

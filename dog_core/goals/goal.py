@@ -121,9 +121,9 @@ class Goal:
         return out
 
     def arrival(self) -> Callable[[np.ndarray], np.ndarray] | None:
-        """A test of current states [E, D] that turns true once every terminal term (reach,
-        partial) has held at some step so far, for ending episodes on arrival; None if the goal has
-        no terminal term."""
+        """A test of current states [E, D] that turns true once every terminal term has held (reach:
+        at some step so far; partial: now, as its success is judged at the end), for ending episodes
+        on arrival; None if the goal has no terminal term."""
         terminal = [t for t in self.terms if t.terminal and t.weight != 0.0]
         if not terminal:
             return None
@@ -132,7 +132,7 @@ class Goal:
         def arrived(now: np.ndarray) -> np.ndarray:
             for k, t in enumerate(terminal):
                 hit = t.satisfied_now(now)
-                seen[k] = hit if seen[k] is None else seen[k] | hit
+                seen[k] = hit if seen[k] is None or t.judged_at_end else seen[k] | hit
             return np.logical_and.reduce(seen)
 
         return arrived

@@ -49,6 +49,8 @@ class GoalTerm(ABC):
     needs_history: ClassVar[bool] = False
     terminal: ClassVar[bool] = False
     """An episode may end once every terminal term of its goal is satisfied (an arrival)."""
+    judged_at_end: ClassVar[bool] = False
+    """For a terminal term: whether it must hold at the moment of arrival (else: at some step so far)."""
     dims: tuple[str, ...] = field(repr=False, kw_only=True)
     weight: float = field(default=1.0, kw_only=True)
 
@@ -134,9 +136,14 @@ class Partial(Reach):
 
     kind: ClassVar[str] = "partial"
     default_tol: ClassVar[float] = 0.3
+    judged_at_end: ClassVar[bool] = True
+    """An arrival counts only while it holds (its test is the end state), not once it has held."""
+
+    def satisfied_now(self, states: np.ndarray) -> np.ndarray:
+        return self._distance(states) <= self.tolerance
 
     def satisfied(self, states: np.ndarray) -> np.ndarray:
-        return self._distance(last_states(states)) <= self.tolerance
+        return self.satisfied_now(last_states(states))
 
 
 @dataclass

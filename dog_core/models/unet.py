@@ -33,7 +33,7 @@ class UnetConfig:
     """Input channels beyond the state (e.g. kinematic residuals); the output is the state."""
     activation: str = "mish"
     """'mish' (Diffuser's) or 'silu': SiLU's forward + backward costs ~5x less than Mish's here,
-    and Mish was ~28% of a guided step through the network (README: "The fast planner")."""
+    and Mish was ~28% of a guided step through the network (docs/maze.md: "The fast planner")."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dim_mults", tuple(int(m) for m in self.dim_mults))

@@ -200,6 +200,11 @@ class Agent:
             self.goal = goal
             self._goal_version += 1
 
+    def reset(self) -> None:
+        """Forget the followed plan and the warm-start plans (a new episode: the next step replans cold)."""
+        with self._lock:
+            self.last_plan, self._followed, self._planned_version = None, None, -1
+
     @property
     def goal_version(self) -> int:
         """Counts `set_goal` calls: a plan made for an older version is followed, but replans soon."""
@@ -275,6 +280,7 @@ class Agent:
         With an `observer` (a recorder), every env step and replan of episode e is logged under
         `episode_names[e]` (default `episode_000`...), and the file is flushed at the end.
         """
+        self.reset()  # a run is new episodes: nothing from an earlier run is followed or warm-started
         n_ep, cfg = batch.n, self.config
         dim = self.planner.state_dim
         states = np.full((n_ep, cfg.max_steps + 1, dim), np.nan, dtype=np.float32)

@@ -14,7 +14,7 @@ the state's own value: dims the plan says but no action sets directly. The hoppe
 vx: a plan guided towards speed asks the torso to speed up in flight, which no action can do;
 asked anyway, the executor swung the thigh forward past anything in the data and the hopper landed
 on a bent knee (every fall of faster replanning every 2 steps: 5 of 20 episodes). Held, the plan's
-poses still carry its speed: 1.97 m/s, none of 20 falling (README, "The hopper model").
+poses still carry its speed: 1.97 m/s, none of 20 falling (docs/hopper.md).
 """
 
 from __future__ import annotations

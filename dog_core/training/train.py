@@ -2,7 +2,7 @@
 
 `python -m dog_core train --scene maze2d-open --dataset-id ID --out DIR` calls `train_scene`,
 which fits the normaliser on the dataset, then trains each network with `train_loop`. The
-default sizes are the shipped model's, chosen for a 2-core CPU (README: "The planner").
+default sizes are the shipped model's, chosen for a 2-core CPU (docs/maze.md: "The planner and the executor").
 """
 
 from __future__ import annotations

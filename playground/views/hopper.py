@@ -84,7 +84,9 @@ class HopperView:
     def __init__(self, session) -> None:
         self.session, self.client, self.world = session, session.client, session.world
         self.dims = session.dims
-        self.poser = HopperPoser(self.world.make_env().unwrapped.model)
+        model = self.world.make_env().unwrapped.model
+        self.poser = HopperPoser(model)  # the body, on the rollout thread
+        self.ghost_poser = HopperPoser(model)  # the plan's ghosts, on the planning worker: its own MjData
         self.plan_dt = self.world.scene.dt * session.shared.planner.stride
         self._syncing = False
         self._vx: list[float] = []
@@ -236,7 +238,7 @@ class HopperView:
 
     def draw_plan(self, plan: Plan, x0: float) -> str:
         plans, energy = plan.plans[0], plan.energy[0]
-        ghosts = self.poser.plan_segments(x0, plans[plan.chosen[0]], self.plan_dt, every=4)
+        ghosts = self.ghost_poser.plan_segments(x0, plans[plan.chosen[0]], self.plan_dt, every=4)
         sc = self.client.scene
         sc.add_line_segments("/session/ghosts", ghosts.reshape(-1, 2, 3), GHOST_RGB, thickness=0.02)
         x = integrate_x(np.full(len(plans), x0), plans[..., VX], self.plan_dt)

@@ -29,7 +29,7 @@ PLAN_Z = 0.02
 FAN_EVERY = 4
 """The plan fan draws each plan through every 4th step (and its last): 64 plans x 16 segments
 instead of 64 x 63. A software-rendered page (chromium without a GPU) spends ~0.04 ms per drawn
-segment per frame, so the full fan held each redraw ~120 ms longer (README, "Interactive-rate
+segment per frame, so the full fan held each redraw ~120 ms longer (docs/benchmarks.md, "Interactive-rate
 replanning"); the plans are smooth at that resolution, and the chosen plan is drawn in full."""
 
 
@@ -48,7 +48,7 @@ def plan_fan_segments(xy: np.ndarray, every: int = FAN_EVERY) -> np.ndarray:
 DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.07, through_model=True)
 """The Sampler panel's initial values: `python -m dog_core bench` on the playground's fast planner
 found `warm-ddim10-s0.67` the fastest configuration within 3 points of the paper-faithful
-reference (README, "Interactive-rate replanning": DDIM 10 through the model, warm replans
+reference (docs/benchmarks.md: DDIM 10 through the model, warm replans
 re-noised to 50%, guidance at 2/3 of each scenario's scale; ~90 ms per 64-plan warm replan,
 ~200 ms for a new goal's cold plan). Its scale 0.0667 is rounded to the slider's step."""
 PRESET_SCALE = DEFAULT_SAMPLER.scale / BASE_SCALE
@@ -59,7 +59,6 @@ PREVIEW = SamplerSettings(method="ddim", steps=3, scale=0.3, through_model=False
 0.5 of the target in 92% of 24 open-loop tries from the maze centre, against 79% at its scale),
 drawn at once, then by the Sampler panel's settings, which replace it unless a newer request
 came in first. Seeded, so a preview is the same for the same state and goal."""
-"""A rollout ends when the agent is this close (m) to the target."""
 
 
 class MazeView(MazeGoalPanel):

@@ -14,11 +14,13 @@ import viser
 
 from dog_core.errors import DogError
 from dog_core.goals.goal import Goal, parse_term
+from dog_core.goals.obstacles import with_avoid_terms
 from dog_core.shapes import Box, Circle
 from playground import goal_rows as gr
 from playground.views.meshes import ray_floor_hit, screen_ray
 
-START_GOAL = "reach:x=5,y=5,at=any"
+START_PRESET = "to-destination"
+"""The preset the page opens on (every maze layout has one: its farthest free cell, or (5, 5))."""
 
 
 class MazeGoalPanel:
@@ -26,8 +28,12 @@ class MazeGoalPanel:
     `client`, `world`, `layout`, `dims` and `lock` before calling `__init__`)."""
 
     def __init__(self) -> None:
-        self.rows: list[gr.TermRow] = gr.rows_from_spec(START_GOAL, self.dims)
-        self.presets = {name: s.goal for name, s in self.world.scenarios().items()}
+        w = self.world  # a preset's obstacles come as avoid rows with the world's margin and weight
+        self.presets = {
+            name: with_avoid_terms(s.goal, s.obstacles, w.obstacle_avoid, self.dims)
+            for name, s in w.scenarios().items()
+        }
+        self.rows: list[gr.TermRow] = gr.rows_from_spec(self.presets[START_PRESET], self.dims)
         self.pending_box_corner: tuple[float, float] | None = None
         self._handles: dict[str, object] = {}
         self._dragged_at: dict[str, float] = {}
@@ -49,7 +55,7 @@ class MazeGoalPanel:
     def build_goal_controls(self) -> None:
         gui = self.client.gui
         with gui.add_folder("Goal"):
-            self.preset = gui.add_dropdown("Preset", ["(custom)", *self.presets], initial_value="to-destination")
+            self.preset = gui.add_dropdown("Preset", ["(custom)", *self.presets], initial_value=START_PRESET)
             self.spec_text = gui.add_text("Spec", initial_value=gr.spec_of(self.rows, self.dims))
             self.terms_folder = gui.add_folder("Terms")
         with gui.add_folder("Draw"):

@@ -21,7 +21,7 @@ downloaded here, so this module does the same with ARS (`dog_core.worlds.hopper.
   behaviour both stands and varies in speed, so guidance has speeds to choose from: the
   hopper's scenarios are trained on it. The medium half of `medium-expert` falls after ~320
   steps, and a model of it falls with it; a model of `expert` alone stands but has one gait, and
-  guidance towards another felled it in every episode (README, "The hopper model").
+  guidance towards another felled it in every episode (docs/hopper.md).
 
 Episodes start from `env.reset(seed=...)` with seeds from `--seed`, end when Hopper falls (a
 termination) or after 1000 steps (a truncation); the last episode of `medium` and `expert` is

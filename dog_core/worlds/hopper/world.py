@@ -59,7 +59,7 @@ class HopperWorld:
         self.reward_table = RewardTable()
 
     obstacle_avoid = ""
-    """The avoid term every solid obstacle adds to a goal (the zero-shot and hybrid scenarios' own)."""
+    """No obstacles on the hopper's floor, so no avoid term to add."""
     bench_scenarios = ("faster",)
     """The scenarios `bench` times (the first) and scores (those with a success test)."""
 

@@ -9,7 +9,9 @@ move-faraway, whose faster plans push the ball harder that way, 0 for the rest, 
 corners (docs/maze.md).
 
 All start from the centre of the open maze, (3, 3), with x and y both running 1..5 over the free
-cells. "Right-bottom" is +x, -y as the figure draws it (x to the right, y up).
+cells. "Right-bottom" is +x, -y as the figure draws it (x to the right, y up). The obstacles of
+zero-shot and hybrid reach the planner as avoid terms with the maze's `obstacle_avoid`, as every
+solid obstacle does. Other layouts get `layout_scenarios` (the paper's nine are the open maze's).
 """
 
 from __future__ import annotations
@@ -68,7 +70,7 @@ SCENARIOS: dict[str, Scenario] = {
         ),
         Scenario(
             "zero-shot",
-            f"reach:x=5,y=3,at=any ; avoid:{ZERO_SHOT_BOX},margin=0.25,w=20",
+            "reach:x=5,y=3,at=any",
             obstacles=(ZERO_SHOT_BOX,),
             target=(5.0, 3.0),
             description="distance to (5, 3), behind impassable cells, < 0.5 without touching them",
@@ -76,13 +78,28 @@ SCENARIOS: dict[str, Scenario] = {
         ),
         Scenario(
             "hybrid",
-            f"reach:x=5,y=5,at=any ; avoid:{HYBRID_FIRE},margin=0.25,w=20",
+            "reach:x=5,y=5,at=any",
             obstacles=(HYBRID_FIRE,),
             target=(5.0, 5.0),
             description="distance to (5, 5) < 0.5 without touching the fire at (4, 4)",
         ),
     )
 }
+
+
+def layout_scenarios(free_cells: list[tuple[int, int]], start: tuple[float, float]) -> dict[str, Scenario]:
+    """The scenarios of a layout other than the open maze (whose nine are the paper's): the unguided
+    distribution, and reaching the free cell farthest (by straight line) from the start."""
+    far = max(free_cells, key=lambda c: (c[0] - start[0]) ** 2 + (c[1] - start[1]) ** 2)
+    return {
+        "unintentional": SCENARIOS["unintentional"],
+        "to-destination": Scenario(
+            "to-destination",
+            f"reach:x={far[0]:g},y={far[1]:g},at=any",
+            target=(float(far[0]), float(far[1])),
+            description=f"reach the free cell farthest from the start, ({far[0]}, {far[1]})",
+        ),
+    }
 
 
 def get_scenarios(name: str) -> list[Scenario]:

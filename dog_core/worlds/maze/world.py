@@ -20,7 +20,7 @@ from dog_core.worlds.maze.env import ACTION_DIMS, STATE_DIMS, PointMazeEnv
 from dog_core.worlds.maze.episodes import MazeEpisodes
 from dog_core.worlds.maze.layouts import LAYOUT_TEXTS, get_layout
 from dog_core.worlds.maze.metrics import maze_line, maze_metrics, plot_results
-from dog_core.worlds.maze.scenarios import PAPER_START, SCENARIOS
+from dog_core.worlds.maze.scenarios import PAPER_START, SCENARIOS, layout_scenarios
 
 HOPPER_ONLY = ("level", "policy", "policy_out", "ars_iterations", "workers")
 
@@ -44,11 +44,18 @@ class MazeWorld:
             fast_checkpoint="maze2d-open-fast" if layout == "open" else None,
         )
         self.draw = DrawSpec(floor_dims=("x", "y"), view="maze")
+        free = self.layout.free_cells
+        if self.layout.is_free_point(*PAPER_START, 0.3):
+            self.default_start = PAPER_START
+        else:  # the free cell nearest the grid's centre
+            rows, cols = self.layout.shape
+            c = min(free, key=lambda f: (f[0] - (rows - 1) / 2) ** 2 + (f[1] - (cols - 1) / 2) ** 2)
+            self.default_start = (float(c[0]), float(c[1]))
+        self._scenarios = SCENARIOS if layout == "open" else layout_scenarios(free, self.default_start)
+        self.bench_scenarios = tuple(n for n in ("to-destination", "zero-shot") if n in self._scenarios)
 
     obstacle_avoid = "margin=0.25,w=20"
     """The avoid term every solid obstacle adds to a goal (the zero-shot and hybrid scenarios' own)."""
-    bench_scenarios = ("to-destination", "zero-shot")
-    """The scenarios `bench` times (the first) and scores (those with a success test)."""
 
     def make_env(self, **kwargs) -> PointMazeEnv:
         return PointMazeEnv(layout=self.layout, **kwargs)
@@ -57,10 +64,11 @@ class MazeWorld:
         return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.1)
 
     def agent_defaults(self) -> AgentConfig:
-        return AgentConfig(replan_every=12, max_steps=400)
+        """Replan every 12 env steps; episodes of 400 steps, or the layout's D4RL length where longer."""
+        return AgentConfig(replan_every=12, max_steps=max(400, self.scene.max_episode_steps))
 
     def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
-        xy = tuple(PAPER_START if start is None else start)
+        xy = tuple(self.default_start if start is None else start)
         if len(xy) not in (2, 4):
             raise DogError(f"--start takes X Y for {self.scene.name}, got {len(xy)} numbers")
         state = np.zeros(4, np.float64)
@@ -78,7 +86,7 @@ class MazeWorld:
         return MazeEpisodes(env, np.tile(self.start_state(start), (n, 1)))
 
     def scenarios(self) -> dict[str, Scenario]:
-        return SCENARIOS
+        return self._scenarios
 
     def check_goal(self, goal_spec: str, obstacles: tuple[str, ...]) -> None:
         """Refuse a target off the free floor or inside a solid obstacle, and a partial goal no free
