@@ -42,34 +42,48 @@ def maze_line(m: dict) -> str:
     )
 
 
-def plot_results(results: list, layout: MazeLayout, path: str, drawn: int = 10) -> None:
-    """The paper's figure: one panel per scenario, start star, drawn trajectories, endpoints in red."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _draw_floor(ax, layout: MazeLayout, obstacles) -> None:
+    """One panel's maze: walls grey, solid obstacles orange, axes fitted to the grid."""
     from matplotlib.patches import Circle as CirclePatch
     from matplotlib.patches import Rectangle
 
     from dog_core.shapes import Circle, parse_shape
 
-    n = len(results)
-    cols = min(n, 3)
-    rows = (n + cols - 1) // cols
-    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 4 * rows), squeeze=False)
+    for i, j in zip(*layout.walls.nonzero()):
+        ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, color="0.35"))
+    for spec in obstacles:
+        s = parse_shape(spec)
+        if isinstance(s, Circle):
+            ax.add_patch(CirclePatch((s.cx, s.cy), s.r, color="tab:orange", alpha=0.7))
+        else:
+            ax.add_patch(Rectangle((s.x0, s.y0), s.x1 - s.x0, s.y1 - s.y0, color="tab:orange", alpha=0.7))
+    rows, cols = layout.shape
+    ax.set_xlim(-0.5, rows - 0.5)
+    ax.set_ylim(-0.5, cols - 0.5)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _panels(n: int, cols_max: int, size: tuple[float, float]):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = max(1, min(n, cols_max))
+    rows = max(1, (n + cols - 1) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows), squeeze=False)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    return plt, fig, axes
+
+
+def plot_results(results: list, layout: MazeLayout, path: str, drawn: int = 10) -> None:
+    """The paper's figure: one panel per scenario, start star, drawn trajectories, endpoints in red."""
+    plt, fig, axes = _panels(len(results), 3, (4, 4))
     for ax, res in zip(axes.flat, results):
-        for i, j in zip(*layout.walls.nonzero()):
-            ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, color="0.35"))
-        for spec in res.scenario.obstacles:
-            shape = parse_shape(spec)
-            if isinstance(shape, Circle):
-                ax.add_patch(CirclePatch((shape.cx, shape.cy), shape.r, color="tab:orange", alpha=0.7))
-            else:
-                ax.add_patch(
-                    Rectangle(
-                        (shape.x0, shape.y0), shape.x1 - shape.x0, shape.y1 - shape.y0, color="tab:orange", alpha=0.7
-                    )
-                )
+        _draw_floor(ax, layout, res.scenario.obstacles)
         states = res.rollout.states
         for s in states[:drawn]:
             ax.plot(s[:, 0], s[:, 1], lw=1, alpha=0.8)
@@ -78,16 +92,8 @@ def plot_results(results: list, layout: MazeLayout, path: str, drawn: int = 10) 
         ax.scatter([states[0, 0, 0]], [states[0, 0, 1]], marker="*", s=200, c="limegreen", edgecolors="k", zorder=4)
         rate = res.metrics.get("success_rate")
         title = res.scenario.name + (f" ({100 * rate:.0f}%)" if rate is not None else "")
-        goal_text = "\n".join(textwrap.wrap(res.scenario.goal or "no goal", 48))
+        goal_text = "\n".join(textwrap.wrap(res.metrics.get("goal") or "no goal", 48))  # as run: avoid terms too
         ax.set_title(f"{title}\n{goal_text}", fontsize=8)
-        rows_, cols_ = layout.shape
-        ax.set_xlim(-0.5, rows_ - 0.5)
-        ax.set_ylim(-0.5, cols_ - 0.5)
-        ax.set_aspect("equal")
-        ax.set_xticks([])
-        ax.set_yticks([])
-    for ax in list(axes.flat)[n:]:
-        ax.axis("off")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -96,49 +102,24 @@ def plot_results(results: list, layout: MazeLayout, path: str, drawn: int = 10) 
 def plot_suite_failures(result, layout: MazeLayout, path: str, most: int = 12) -> None:
     """The failed cases of a suite (up to `most`): walls, obstacles, start (green), target (red
     cross), the executed path, each titled with its family and goal."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle as CirclePatch
-    from matplotlib.patches import Rectangle
-
-    from dog_core.shapes import Circle, parse_shape
+    from dog_core.goals import parse_goal
+    from dog_core.goals.terms import Reach
 
     failed = [k for k in range(len(result.cases)) if not result.success[k]][:most]
-    cols = max(1, min(4, len(failed)))
-    rows = max(1, (len(failed) + cols - 1) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 3.4 * rows), squeeze=False)
+    plt, fig, axes = _panels(max(len(failed), 1), 4, (3.2, 3.4))
     for ax, k in zip(axes.flat, failed):
         case = result.cases[k]
-        for i, j in zip(*layout.walls.nonzero()):
-            ax.add_patch(Rectangle((i - 0.5, j - 0.5), 1, 1, color="0.35"))
-        for spec in case.obstacles:
-            s = parse_shape(spec)
-            patch = (
-                CirclePatch((s.cx, s.cy), s.r, color="tab:orange", alpha=0.7)
-                if isinstance(s, Circle)
-                else Rectangle((s.x0, s.y0), s.x1 - s.x0, s.y1 - s.y0, color="tab:orange", alpha=0.7)
-            )
-            ax.add_patch(patch)
+        _draw_floor(ax, layout, case.obstacles)
         st = result.rollout.states[k]
         ax.plot(st[:, 0], st[:, 1], lw=1.2)
         ax.scatter([case.start[0]], [case.start[1]], marker="*", s=120, c="limegreen", edgecolors="k", zorder=4)
-        for term in case.goal.split(";"):
-            if term.strip().startswith("reach:"):
-                kv = dict(p.split("=") for p in term.split(":", 1)[1].split(",") if "=" in p)
-                ax.scatter([float(kv["x"])], [float(kv["y"])], marker="x", s=80, c="red", zorder=4)
+        for term in parse_goal(case.goal, ("x", "y", "vx", "vy")).terms:
+            if type(term) is Reach:
+                ax.scatter([term.targets["x"]], [term.targets["y"]], marker="x", s=80, c="red", zorder=4)
         contact = " (touched)" if result.contact[k] else ""
         ax.set_title(f"{case.family}{contact}\n" + "\n".join(textwrap.wrap(case.goal, 40)), fontsize=7)
-        r, c = layout.shape
-        ax.set_xlim(-0.5, r - 0.5)
-        ax.set_ylim(-0.5, c - 0.5)
-        ax.set_aspect("equal")
-        ax.set_xticks([])
-        ax.set_yticks([])
-    for ax in list(axes.flat)[len(failed) :]:
-        ax.axis("off")
     if not failed:
+        axes.flat[0].axis("on")
         axes.flat[0].text(0.5, 0.5, "no failures", ha="center", va="center")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
