@@ -73,7 +73,7 @@ class GoalTerm(ABC):
 
     def satisfied_now(self, states: np.ndarray) -> np.ndarray:
         """For a terminal term: whether each current state [E, D] satisfies it."""
-        raise NotImplementedError(f"{self.kind} is not a terminal term")
+        raise DogError(f"{self.kind} is not a terminal term: it has no arrival test")
 
     def to_spec(self) -> str:
         params = self.params_spec()
