@@ -25,8 +25,7 @@ import torch
 from dog_core.evaluation.evaluate import evaluate_scenario
 from dog_core.goals import parse_goal
 from dog_core.models.executor import load_executor
-from dog_core.planning.agent import AgentConfig
-from dog_core.planning.guided import SamplerSettings, sample_plans
+from dog_core.planning.guided import sample_plans
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.worlds.maze.scenarios import SCENARIOS
 from dog_core.worlds.registry import get_scene, get_world
@@ -52,7 +51,8 @@ def measure(directory: str, episodes: int, fractions: list[float], samples: int,
     sc = SCENARIOS["zero-shot"]
     goal = parse_goal(sc.goal, planner.state_dims)
     start = np.array([3.0, 3.0, 0.0, 0.0], np.float32)
-    cold = SamplerSettings(samples=samples, method="ddim", steps=10, scale=sc.scale)
+    world = get_world("maze2d-open")
+    cold = replace(world.sampler_defaults(), samples=samples)
     init = sample_plans(planner, goal, start, cold, seed=0).plans
     row = {
         "checkpoint": directory,
@@ -67,9 +67,9 @@ def measure(directory: str, episodes: int, fractions: list[float], samples: int,
         cell = {"warm_replan_ms": 1000 * float(np.median(times[1:]))}
         for name in ("zero-shot", "to-destination"):
             s = SCENARIOS[name]
-            settings = SamplerSettings(samples=8, method="ddim", steps=10, scale=s.scale, warm_fraction=f)
-            agent = AgentConfig(replan_every=12, max_steps=400, warm_start=True)
-            out = evaluate_scenario(get_world("maze2d-open"), planner, executor, s, episodes, settings, agent)
+            settings = replace(world.sampler_defaults(), warm_fraction=f)
+            agent = replace(world.agent_defaults(), warm_start=True)
+            out = evaluate_scenario(world, planner, executor, s, episodes, settings, agent)
             cell[name] = out.metrics["success_rate"]
         row["fractions"][str(f)] = cell
     return row

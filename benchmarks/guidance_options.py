@@ -11,8 +11,9 @@ zero-shot, hybrid): for each configuration and scenario, `seeds` batches of `sam
 With `--closed-loop N`, each configuration also runs N closed-loop zero-shot episodes
 (`evaluate_scenario`, 8 plans per episode): success without contact, and contact.
 
-The base is the evaluation default (DDIM 10, gradient through the model, unit-normalised, each
-scenario's own scale); each row changes one `SamplerSettings` field.
+The base is the maze's default sampler (`MazeWorld.sampler_defaults`: DDIM 10, gradient through
+the model, unit-normalised, the sigma^2 guidance schedule); each row changes one
+`SamplerSettings` field.
 """
 
 from __future__ import annotations
@@ -39,9 +40,11 @@ from dog_core.worlds.registry import get_scene, get_world
 SCENARIO_NAMES = ("to-destination", "zero-shot", "hybrid")
 BALL_RADIUS = 0.1
 
-# (row name, fields changed from the base); scale entries multiply each scenario's own scale.
+# (row name, fields changed from the base); scale entries multiply the base's scale.
 VARIANTS: tuple[tuple[str, dict], ...] = (
-    ("base: ddim 10, unit, through model", {}),
+    ("base: the maze's default sampler", {}),
+    ("guide_schedule flat (the paper's), scale x0.5", {"guide_schedule": "flat", "scale_x": 0.5}),
+    ("guide_schedule sigma", {"guide_schedule": "sigma"}),
     ("unguided (scale 0)", {"scale_x": 0.0}),
     ("scale x0.3", {"scale_x": 0.3}),
     ("scale x3", {"scale_x": 3.0}),
@@ -69,9 +72,9 @@ def plan_success(plans: np.ndarray, target: tuple[float, float], obstacles: list
     return reached & clear
 
 
-def settings_for(base: SamplerSettings, changes: dict, scenario_scale: float) -> SamplerSettings:
+def settings_for(base: SamplerSettings, changes: dict) -> SamplerSettings:
     changes = dict(changes)
-    scale = scenario_scale * changes.pop("scale_x", 1.0)
+    scale = base.scale * changes.pop("scale_x", 1.0)
     return replace(base, scale=scale, **changes)
 
 
@@ -85,9 +88,9 @@ def run(
     max_steps: int = 400,
 ) -> list[dict]:
     """One row per variant: per scenario, plans ok / chosen ok / latency (and closed loop)."""
-    base = SamplerSettings(samples=samples, method="ddim", steps=10, grad_norm="unit")
-    start = np.array([*PAPER_START, 0.0, 0.0], dtype=np.float32)
     world = get_world("maze2d-open")
+    base = replace(world.sampler_defaults(), samples=samples)
+    start = np.array([*PAPER_START, 0.0, 0.0], dtype=np.float32)
     rows = []
     for name, changes in variants:
         row: dict = {"variant": name, "changes": changes, "scenarios": {}}
@@ -95,7 +98,7 @@ def run(
             sc = SCENARIOS[sc_name]
             goal = parse_goal(sc.goal, planner.state_dims)
             obstacles = [parse_shape(o) for o in sc.obstacles]
-            settings = settings_for(base, changes, sc.scale)
+            settings = settings_for(base, changes)
             ok, chosen_ok, seconds = [], [], []
             for seed in range(seeds):
                 t0 = time.perf_counter()
@@ -111,7 +114,7 @@ def run(
             }
         if closed_loop:
             sc = SCENARIOS["zero-shot"]
-            settings = replace(settings_for(base, changes, sc.scale), samples=8)
+            settings = replace(settings_for(base, changes), samples=8)
             cfg = AgentConfig(replan_every=12, max_steps=max_steps)
             res = evaluate_scenario(world, planner, executor, sc, closed_loop, settings, cfg)
             row["closed_loop_zero_shot"] = {
@@ -147,7 +150,8 @@ def main() -> None:
     variants, max_steps = VARIANTS, 400
     if args.tiny:
         args.samples, args.seeds, args.closed_loop = 16, 1, 2
-        variants, max_steps = VARIANTS[:2] + (("guide_iters 2", {"guide_iters": 2}),), 30
+        tiny = ("base", "unguided", "guide_iters 2")
+        variants, max_steps = tuple(v for v in VARIANTS if v[0].startswith(tiny)), 30
     scene = get_scene("maze2d-open")
     ckpt = Path(args.checkpoint or scene.checkpoint_dir)
     planner = DiffusionPlanner.load(ckpt)

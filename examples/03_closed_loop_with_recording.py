@@ -11,7 +11,7 @@ to (5, 5), the hopper runs faster.
 import argparse
 from dataclasses import replace
 
-from dog_core.evaluation.evaluate import evaluate_scenario, scenario_agent_config
+from dog_core.evaluation.evaluate import evaluate_scenario
 from dog_core.models.executor import load_executor
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.worlds.registry import get_world
@@ -27,9 +27,8 @@ world = get_world(args.scene)
 directory = world.scene.checkpoint_dir
 planner, executor = DiffusionPlanner.load(directory), load_executor(directory)
 scenario = next(sc for sc in world.scenarios().values() if sc.goal)
-settings = replace(world.sampler_defaults(), scale=scenario.scale)
-config = scenario_agent_config(scenario, world.agent_defaults(), world.scene.state_dims, set())
-config = replace(config, max_steps=args.steps)
+settings = world.sampler_defaults()  # every goal, named or typed, runs with the world's defaults
+config = replace(world.agent_defaults(), max_steps=args.steps)
 
 recorder = world.recorder(args.out, planner.checkpoint_id, f"example: {scenario.name}")
 result = evaluate_scenario(world, planner, executor, scenario, args.episodes, settings, config, recorder=recorder)

@@ -59,7 +59,6 @@ class Session(RolloutControls):
         )
         self.view = view_for(self.world)(self)
         self._build_gui()
-        self.apply_scenario_agent(self.view.initial_scenario().agent)  # the preset the page opens on
         self.agent = self._new_agent()
         self._new_batch(None)
         self.view.draw_static()
@@ -126,13 +125,6 @@ class Session(RolloutControls):
             warm_start=bool(self.warm.value),
             **self.view.agent_overrides(),
         )
-
-    def apply_scenario_agent(self, overrides: dict) -> None:
-        """A preset: the replan interval and warm start its scenario is measured with (the world's
-        defaults where it names none); the view sets what else it shows (the hopper's held vx)."""
-        d = self.world.agent_defaults()
-        self.replan.value = int(overrides.get("replan_every", d.replan_every))
-        self.warm.value = bool(overrides.get("warm_start", d.warm_start))
 
     def configure_agent(self) -> None:
         """A control of the closed loop changed: the agent takes it from its next step on."""

@@ -35,9 +35,11 @@ def test_guidance_options_tiny_reports_each_variant_and_guidance_helps(tmp_path)
         for cell in row["scenarios"].values():
             assert 0.0 <= cell["plans_ok"] <= 1.0 and cell["p50_ms"] > 0
         assert 0.0 <= row["closed_loop_zero_shot"]["success"] <= 1.0
-    guided = rows["base: ddim 10, unit, through model"]["scenarios"]["to-destination"]["plans_ok"]
+    guided = rows["base: the maze's default sampler"]["scenarios"]["to-destination"]["plans_ok"]
     unguided = rows["unguided (scale 0)"]["scenarios"]["to-destination"]["plans_ok"]
-    assert guided >= unguided + 0.3, (guided, unguided)  # 16 plans from the centre towards (5, 5)
+    # 16 plans from the centre towards (5, 5), 2.8 m off: measured 4 reach it within one plan, none
+    # unguided (the default's plans no longer tear to the target; the flat schedule's did).
+    assert guided >= unguided + 0.15, (guided, unguided)
 
 
 def test_hopper_height_tiny_reports_every_row(tmp_path):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from dog_core.worlds.maze.scenarios import SCENARIOS, get_scenarios
+from dog_core.worlds.registry import get_world
 
 
 def run_cli(*args, timeout=600):
@@ -60,7 +61,7 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
     ):
         assert key in m, key
     assert m["episodes"] == 3 and "rank" in report["scenarios"]["hybrid"]
-    assert m["guidance_scale"] == SCENARIOS["hybrid"].scale  # no --scale: the scenario's own
+    assert m["guidance_scale"] == get_world("maze2d-open").sampler_defaults().scale  # no --scale: the world's
     assert report["scenarios"]["hybrid"]["rank"]["guidance_scale"] == 0.0  # sample-and-rank: unguided
     assert m["warm_start"] is True and "warm_start" not in SCENARIOS["hybrid"].agent  # no --warm-start: the world's
     data = np.load(out_npz)
@@ -110,19 +111,25 @@ def test_all_scenarios_are_defined():
     ]
 
 
-def test_warm_start_and_lookahead_flags_override_each_scenarios_own(tmp_path):
+def test_scenarios_run_with_the_worlds_defaults_and_flags_override_them(tmp_path):
     out = tmp_path / "r.json"
     common = ("--episodes", "1", "--max-steps", "30", "--samples", "2", "--steps", "3", "--json", str(out))
+    assert all(sc.scale is None and not sc.agent for sc in SCENARIOS.values())  # no settings of their own
     r = run_cli("--scenario", "move-faraway", *common)
     assert r.returncode == 0, r.stderr
-    m = json.loads(out.read_text())["scenarios"]["move-faraway"]["guided"]
-    assert m["warm_start"] is False and m["lookahead"] == SCENARIOS["move-faraway"].agent["lookahead"] == 1
-    r = run_cli("--scenario", "move-faraway", "--warm-start", "--warm-fraction", "0.2", "--lookahead", "0", *common)
+    report = json.loads(out.read_text())
+    m, world = report["scenarios"]["move-faraway"]["guided"], get_world("maze2d-open")
+    assert m["warm_start"] is world.agent_defaults().warm_start and m["lookahead"] == world.agent_defaults().lookahead
+    assert report["settings"]["guide_schedule"] == world.sampler_defaults().guide_schedule
+    r = run_cli(
+        "--scenario", "move-faraway", "--no-warm-start", "--warm-fraction", "0.2", "--lookahead", "1",
+        "--guide-schedule", "flat", *common,
+    )  # fmt: skip
     assert r.returncode == 0, r.stderr
     report = json.loads(out.read_text())
-    assert report["scenarios"]["move-faraway"]["guided"]["warm_start"] is True
-    assert report["scenarios"]["move-faraway"]["guided"]["lookahead"] == 0
-    assert report["settings"]["warm_fraction"] == 0.2
+    assert report["scenarios"]["move-faraway"]["guided"]["warm_start"] is False
+    assert report["scenarios"]["move-faraway"]["guided"]["lookahead"] == 1
+    assert report["settings"]["warm_fraction"] == 0.2 and report["settings"]["guide_schedule"] == "flat"
 
 
 @pytest.mark.parametrize("scene, scenario", [("maze2d-open", "to-destination"), ("hopper", "faster")])

@@ -52,8 +52,9 @@ def test_reach_guidance_beats_unguided(planner):
     # Open loop at scale 0.1 the default planner puts 0.875 of its plans within 0.5 of the target, the
     # fast one 0.75 (its few misses stop short; closed loop it reaches as often: test_fast_replanning).
     assert (d_g < 0.5).mean() >= (0.8 if planner.meta["unet"]["dim_mults"] == [1, 2, 4] else 0.7)
-    # Energies are reported per term and the chosen plan has the lowest total.
-    assert set(guided.terms) == {"reach"} and guided.chosen[0] == np.argmin(guided.energy[0])
+    # Energies are reported per term and the chosen plan has the lowest total of the followable ones.
+    pool = guided.followable[0] if guided.followable[0].any() else np.ones_like(guided.followable[0])
+    assert set(guided.terms) == {"reach"} and guided.chosen[0] == np.argmin(np.where(pool, guided.energy[0], np.inf))
 
 
 def test_partial_goal_fixes_x_and_leaves_y_free(planner):

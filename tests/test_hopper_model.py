@@ -107,9 +107,9 @@ def test_the_executor_is_handed_held_dims_at_the_states_value(planner):
 
     vx = SCENE.dim_index("vx")
     base = AgentConfig(max_steps=6, warm_start=False)
-    faster = scenario_agent_config(HOPPER_SCENARIOS["faster"], base, SCENE.state_dims, set())
-    assert (faster.held_dims, faster.replan_every) == ((vx,), 2)
-    assert scenario_agent_config(HOPPER_SCENARIOS["slower"], base, SCENE.state_dims, set()).held_dims == ()
+    recipe = scenario_agent_config(FASTER_RECIPE, base, SCENE.state_dims, set())  # a scenario's own, as an option
+    assert (recipe.held_dims, recipe.replan_every) == ((vx,), 2)
+    assert scenario_agent_config(HOPPER_SCENARIOS["faster"], base, SCENE.state_dims, set()) == base  # none shipped
     settings = SamplerSettings(samples=2, method="ddim", steps=2, scale=0.1)
     goal = parse_goal("maximize:vx", SCENE.state_dims)
     for held in ((), (vx,)):
@@ -156,7 +156,7 @@ def test_guided_plans_move_speed_and_height_the_way_the_goal_asks(planner):
 
 def _closed_loop(planner, executor, scenario: str | Scenario, episodes: int, max_steps: int, samples: int = 4) -> dict:
     sc = HOPPER_SCENARIOS[scenario] if isinstance(scenario, str) else scenario
-    settings = SamplerSettings(samples=samples, method="ddim", steps=10, scale=sc.scale)
+    settings = sc.sampler(replace(WORLD.sampler_defaults(), samples=samples))
     base = replace(WORLD.agent_defaults(), max_steps=max_steps)
     cfg = scenario_agent_config(sc, base, SCENE.state_dims, set())  # the scenario's replan interval and held dims
     return evaluate_scenario(WORLD, planner, executor, sc, episodes, settings, cfg).metrics
@@ -167,9 +167,14 @@ def unguided(planner, executor) -> dict:
     return _closed_loop(planner, executor, "unguided", 3, 450)
 
 
+FASTER_RECIPE = replace(HOPPER_SCENARIOS["faster"], agent={"replan_every": 2, "held_dims": ("vx",)})
+"""Faster with the settings it measured 1.97 m/s with (docs/hopper.md): an option a scenario may
+carry; the shipped scenarios carry none."""
+
+
 @pytest.fixture(scope="module")
 def faster(planner, executor) -> dict:
-    return _closed_loop(planner, executor, "faster", 3, 450)
+    return _closed_loop(planner, executor, FASTER_RECIPE, 3, 450)
 
 
 def test_closed_loop_keeps_the_hopper_up(unguided):
@@ -180,7 +185,7 @@ def test_closed_loop_keeps_the_hopper_up(unguided):
 
 
 def test_faster_runs_faster_than_unguided_and_stands(unguided, faster):
-    # Faster replans every 2 steps with vx held (its scenario's settings). Measured here (3 x 450
+    # Faster replanning every 2 steps with vx held (the recipe's settings). Measured here (3 x 450
     # steps, 4 plans, the standing start's ramp included): 1.75 m/s against 1.50, none falling.
     # Over 20 x 1000 steps (README): 1.97 m/s against 1.58, none falling.
     assert faster["fall_rate"] == 0.0, faster["per_episode"]["steps"]
@@ -188,7 +193,7 @@ def test_faster_runs_faster_than_unguided_and_stands(unguided, faster):
 
 
 def test_faster_runs_faster_than_slower_in_closed_loop(planner, executor, faster):
-    slow = _closed_loop(planner, executor, "slower", 2, 300)
+    slow = _closed_loop(planner, executor, replace(HOPPER_SCENARIOS["slower"], scale=0.4), 2, 300)
     assert faster["speed_mean"] > slow["speed_mean"] + 0.3, (faster["speed_mean"], slow["speed_mean"])
 
 
@@ -215,15 +220,15 @@ def test_bc_baseline_stays_up_for_a_while():
 @pytest.mark.parametrize(
     "flags, expect",
     [
-        ((), {"faster": (2, ("vx",)), "slower": (4, ()), "rewards": (4, ())}),  # each scenario's own
+        ((), {"faster": (4, ()), "slower": (4, ()), "rewards": (4, ())}),  # the world's: no scenario has its own
         (
             ("--replan-every", "3", "--held-dims", "vx,z"),
             {n: (3, ("vx", "z")) for n in ("faster", "slower", "rewards")},
         ),
-        (("--held-dims", "none"), {"faster": (2, ()), "slower": (4, ())}),
+        (("--held-dims", "none"), {"faster": (4, ()), "slower": (4, ())}),
     ],
 )
-def test_cli_replan_and_held_dims_are_each_scenarios_unless_given_for_all(flags, expect):
+def test_cli_replan_and_held_dims_are_the_worlds_unless_given_for_all(flags, expect):
     from dog_core.cli import parse
 
     for name, (every, held) in expect.items():

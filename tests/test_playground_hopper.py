@@ -57,30 +57,24 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
         ghosts = client.line_segments("/session/ghosts")[-1]
         assert ghosts.shape[0] % 4 == 0 and ghosts.shape[0] >= 4 * 4  # 4 capsules per ghost pose, several poses
         assert client.position("/hopper/torso_geom") is not None
-        # the page opens on faster with the settings its scenario is measured with
-        assert session.view.preset.value == "faster" and session.replan.value == 2 and session.view.hold_vx.value
-        assert session.agent.config.replan_every == 2 and session.agent.config.held_dims == (SCENE_VX,)
+        # the page opens on faster, with the world's default sampler and agent like every goal
+        world = app.shared.world
+        defaults, agent = session.view.sampler_defaults(), world.agent_defaults()
+        assert session.view.preset.value == "faster" and session.scale.value == pytest.approx(defaults.scale)
+        assert session.replan.value == agent.replan_every and session.agent.config.held_dims == agent.held_dims
+        assert session.view.hold_vx.value == (SCENE_VX in agent.held_dims)
 
         planned = {}
         faster_spec = HOPPER_SCENARIOS["faster"].goal
         for preset, spec in (("slower", "minimize:vx"), ("faster", faster_spec)):  # the page opens on faster
+            n = len(client.line_segments("/session/plans"))
             client.set_gui("Preset", preset)
             assert client.wait(lambda s=spec: session.goal_spec() == s, 20)
-            scale = HOPPER_SCENARIOS[preset].scale  # a preset sets the scale its scenario is measured with
-            assert client.wait(lambda s=scale: session.scale.value == s, 20)
-            # and its replan interval and held dims (faster: 2, vx; slower: the world's 4, none)
-            agent = {"replan_every": app.shared.world.agent_defaults().replan_every} | HOPPER_SCENARIOS[preset].agent
-            want = (agent["replan_every"], "vx" in agent.get("held_dims", ()))
-            assert client.wait(lambda w=want: (session.replan.value, session.view.hold_vx.value) == w, 20)
-            if preset == "slower":  # (the page shows a change; faster's 0.1 is what the page last sent)
-                assert client.wait(lambda s=scale: client.gui_value("Guidance scale") == s, 20)
-            # Compared at one scale: from the standing start a scale as strong as slower's (0.4)
-            # throws plans off what the model knows (planned vx 0.77 m/s against 0.35 at 0.1).
-            n = len(client.line_segments("/session/plans"))
-            client.set_gui("Guidance scale", 0.1)
-            assert client.wait(lambda: session.scale.value == 0.1, 20)
-            if scale != 0.1:  # a changed scale re-plans (faster's own scale is 0.1 already)
+            if preset == "slower":  # a new goal re-plans
                 assert client.wait(lambda n=n: len(client.line_segments("/session/plans")) > n, 60)
+            # a preset sets the goal only: the scale, replan interval and held vx stay where they were
+            assert session.scale.value == pytest.approx(defaults.scale) and session.replan.value == agent.replan_every
+            assert session.view.hold_vx.value == (SCENE_VX in agent.held_dims)
             assert session.worker.wait_idle(60)
             planned[preset] = float(session.last_plan.plans[0, :, :, 5].mean())
         assert planned["faster"] > planned["slower"] + 0.06, planned  # measured 0.60 against 0.48 m/s

@@ -17,7 +17,7 @@ from viser_client import ViserTestClient, free_port
 from dog_core.worlds.maze.scenarios import SCENARIOS
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
-from playground.views.maze import PRESET_SCALE, plan_fan_segments
+from playground.views.maze import plan_fan_segments
 
 
 @pytest.fixture(scope="module")
@@ -125,11 +125,12 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
         assert client.position("/session/agent")[:2] != tuple(session.start[:2])
         client.press("Reset")
         assert client.wait(lambda: session.env_step == 0, 20)
-        # A preset sets the scenario's goal and its guidance scale at the bench's share (PRESET_SCALE).
+        # A preset sets the scenario's goal and nothing else: the page's sampler stays the world's.
+        client.set_gui("Guidance scale", 0.5)
+        assert client.wait(lambda: session.scale.value == pytest.approx(0.5), 20)
         client.set_gui("Preset", "direction")
         assert client.wait(lambda: session.view.spec_text.value == SCENARIOS["direction"].goal, 20)
-        want = round(SCENARIOS["direction"].scale * PRESET_SCALE, 2)
-        assert client.wait(lambda: client.gui_value("Guidance scale") == pytest.approx(want), 20)
+        assert session.worker.wait_idle(60) and session.scale.value == pytest.approx(0.5)
     finally:
         client.close()
     assert client.wait(lambda: len(app.sessions) == 0, 20), "a closed tab's session was never dropped"

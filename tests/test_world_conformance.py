@@ -5,6 +5,8 @@ back. A new world gets these checks by being registered."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import read_rrd
@@ -16,7 +18,7 @@ from dog_core.commands.train import run as train
 from dog_core.evaluation.evaluate import evaluate_scenario, scenario_agent_config
 from dog_core.goals import parse_goal
 from dog_core.models.executor import load_executor
-from dog_core.planning.guided import SamplerSettings, sample_plans
+from dog_core.planning.guided import sample_plans
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.worlds.base import World
 from dog_core.worlds.registry import FAMILIES, worlds
@@ -81,7 +83,7 @@ def test_guided_sampling_from_the_worlds_start(trained):
     world, planner, _ = trained
     start = world.start_state(None)
     sc = goal_scenario(world)
-    settings = SamplerSettings(samples=4, method="ddim", steps=3, scale=sc.scale)
+    settings = sc.sampler(replace(world.sampler_defaults(), samples=4, method="ddim", steps=3))
     plan = sample_plans(planner, parse_goal(sc.goal, world.scene.state_dims), start, settings, seed=0)
     assert plan.plans.shape == (1, 4, planner.horizon, world.scene.state_dim)
     np.testing.assert_allclose(plan.plans[0, :, 0], np.tile(start, (4, 1)), atol=1e-5)  # step 0 is the start
@@ -91,9 +93,8 @@ def test_guided_sampling_from_the_worlds_start(trained):
 def test_one_closed_loop_episode_recorded_and_read_back(trained, tmp_path):
     world, planner, executor = trained
     sc = goal_scenario(world)
-    settings = SamplerSettings(samples=2, method="ddim", steps=2, scale=sc.scale)
+    settings = sc.sampler(replace(world.sampler_defaults(), samples=2, method="ddim", steps=2))
     cfg = scenario_agent_config(sc, world.agent_defaults(), world.scene.state_dims, set())
-    from dataclasses import replace
 
     cfg = replace(cfg, max_steps=12)
     path = tmp_path / "episode.rrd"
@@ -124,13 +125,12 @@ def test_every_scene_has_scenarios_it_can_run(world):
 
 
 def test_an_agent_runs_episode_after_episode(trained):
-    from dataclasses import replace
 
     from dog_core.planning.agent import Agent
 
     world, planner, executor = trained
     sc = goal_scenario(world)
-    settings = SamplerSettings(samples=2, method="ddim", steps=2, scale=sc.scale)
+    settings = sc.sampler(replace(world.sampler_defaults(), samples=2, method="ddim", steps=2))
     agent = Agent(planner, executor, parse_goal(sc.goal, world.scene.state_dims), settings)
     agent.config = replace(world.agent_defaults(), max_steps=8)
     for seed in (0, 1):  # the second run starts afresh: nothing followed from the first

@@ -37,7 +37,9 @@ class SamplerFlags:
     steps: int | None = None
     """reverse steps, evenly spaced (default: the world's, 10)"""
     grad_norm: Literal["raw", "unit", "clip"] | None = None
-    """guidance gradient normalisation (default: unit)"""
+    """guidance gradient normalisation (default: the world's)"""
+    guide_schedule: Literal["flat", "sigma", "sigma2"] | None = None
+    """how the guidance step follows the noise level (default: the world's)"""
     warm_fraction: float | None = None
     """share of the schedule a warm start re-noises to (default 0.5)"""
 
@@ -48,6 +50,7 @@ class SamplerFlags:
             "method": self.sample_method,
             "steps": self.steps,
             "grad_norm": self.grad_norm,
+            "guide_schedule": self.guide_schedule,
             "warm_fraction": self.warm_fraction,
         }
         if self.warm_fraction is not None and not 0.0 < self.warm_fraction <= 1.0:

@@ -72,8 +72,7 @@ def run(args: Evaluate) -> int:
     if args.suite is not None:
         return run_suite_command(args, world)
     if args.goal is not None or args.obstacle:
-        default_scale = world.sampler_defaults().scale
-        scenarios = [Scenario("custom", args.goal or "", tuple(args.obstacle), default_scale, "a custom goal")]
+        scenarios = [Scenario("custom", args.goal or "", tuple(args.obstacle), description="a custom goal")]
     else:
         scenarios = pick_scenarios(world.scenarios(), args.scenario)
     available = [m for m in METHODS if m != "pd" or world.pd_controller() is not None]
@@ -84,7 +83,7 @@ def run(args: Evaluate) -> int:
         world.start_state(args.start)  # refused where the world has no --start
     for sc in scenarios:  # check every goal before running anything
         world.check_goal(sc.goal, sc.obstacles)
-    settings = args.sampler(world.sampler_defaults())  # the scale is each scenario's own unless --scale
+    settings = args.sampler(world.sampler_defaults())
     base, fixed = args.agent(world.agent_defaults(), scene.state_dims)
     directory, planner, executor = load_models(args.checkpoint, scene)
     recorder = None
@@ -95,7 +94,7 @@ def run(args: Evaluate) -> int:
     try:
         for sc in scenarios:
             for method in methods:
-                scaled = replace(settings, scale=sc.scale if args.scale is None else args.scale)
+                scaled = sc.sampler(settings) if args.scale is None else replace(settings, scale=args.scale)
                 cfg = scenario_agent_config(sc, base, scene.state_dims, fixed)
                 t0 = time.perf_counter()
                 res = evaluate_scenario(

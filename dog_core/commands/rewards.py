@@ -37,7 +37,9 @@ def run(args: Rewards) -> int:
     levels = table.parse_levels(args.levels)
     goal = table.goal if args.goal is None else replace(table.goal, goal=args.goal)
     world.check_goal(goal.goal, ())  # a bad goal fails before anything loads
-    settings = replace(args.sampler(world.sampler_defaults()), scale=goal.scale if args.scale is None else args.scale)
+    settings = goal.sampler(args.sampler(world.sampler_defaults()))
+    if args.scale is not None:
+        settings = replace(settings, scale=args.scale)
     base, fixed = args.agent(world.agent_defaults(), world.scene.state_dims)
     cfg = scenario_agent_config(goal, base, world.scene.state_dims, fixed)
     report = table.run(world, levels, args.episodes, settings, cfg, goal, args.seed)

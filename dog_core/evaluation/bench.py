@@ -32,10 +32,6 @@ from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.worlds.base import World
 
-BASE_SCALE = 0.1
-"""A configuration's guidance scale is relative to this: with scale s, each scenario runs at
-s * scenario.scale / BASE_SCALE (the bench's rows, the playground's presets)."""
-
 
 @dataclass(frozen=True)
 class BenchConfig:
@@ -261,8 +257,7 @@ def run_bench(
             res = BenchResult(cfg.name, cfg.note, lat, episodes=n_ep)
             for name in measured:
                 sc = scenarios[name]
-                scale = cfg.settings.scale * sc.scale / BASE_SCALE
-                settings = replace(cfg.settings, samples=world.sampler_defaults().samples, scale=scale)
+                settings = replace(sc.sampler(cfg.settings), samples=world.sampler_defaults().samples)
                 agent_cfg = scenario_agent_config(sc, replace(base, warm_start=cfg.warm_start), dims, {"warm_start"})
                 t1 = time.perf_counter()
                 out = evaluate_scenario(world, planner, executor, sc, n_ep, settings, agent_cfg)

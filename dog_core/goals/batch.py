@@ -36,6 +36,9 @@ class GoalBatch:
     def energy(self, traj: torch.Tensor, history: torch.Tensor | None = None) -> torch.Tensor:
         return torch.cat([g.energy(x, h) for g, x, h in self._chunks(traj, history)])
 
+    def excludes(self, traj: torch.Tensor) -> torch.Tensor:
+        return torch.cat([g.excludes(x) for g, x, _ in self._chunks(traj, None)])
+
     def term_energies(self, traj: torch.Tensor, history: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         names = list(dict.fromkeys(n for g in self.goals for n in g.names))
         n = len(traj) // len(self.goals)

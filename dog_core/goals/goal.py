@@ -98,6 +98,14 @@ class Goal:
                 total = total + t.weight * t.energy(traj, history)
         return total
 
+    def excludes(self, traj: Tensor) -> Tensor:
+        """Whether each plan [B, H, D] breaks any weighted term's hard limit (`GoalTerm.excludes`)."""
+        out = torch.zeros(traj.shape[0], dtype=torch.bool)
+        for t in self.terms:
+            if t.weight != 0.0 and (hit := t.excludes(traj)) is not None:
+                out |= hit
+        return out
+
     def to_spec(self) -> str:
         return " ; ".join(t.to_spec() for t in self.terms)
 

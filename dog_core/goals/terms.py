@@ -71,6 +71,11 @@ class GoalTerm(ABC):
         None where the term is a measure with no pass/fail (maximize, speed, follow, expr...)."""
         return None
 
+    def excludes(self, traj: Tensor) -> Tensor | None:
+        """Whether each plan [B, H, D] breaks a hard limit of the term (a plan to pass over when
+        choosing which to follow), or None where the term has none."""
+        return None
+
     def satisfied_now(self, states: np.ndarray) -> np.ndarray:
         """For a terminal term: whether each current state [E, D] satisfies it."""
         raise DogError(f"{self.kind} is not a terminal term: it has no arrival test")
@@ -304,6 +309,14 @@ class Avoid(GoalTerm):
         centre = (s.cx, s.cy) if isinstance(s, Circle) else ((s.x0 + s.x1) / 2, (s.y0 + s.y1) / 2)
         dist = torch.sqrt(((xy - torch.tensor(centre, dtype=xy.dtype)) ** 2).sum(-1) + 1e-12)
         return (-dist * (sd < 0)).sum(1)
+
+    def excludes(self, traj: Tensor) -> Tensor:
+        """Whether the plan's path enters the region: at its points or between them (a plan
+        whose consecutive points lie either side of a thin wall crosses it)."""
+        xy = traj[..., self._idx]
+        between = [xy[:, :-1] + f * (xy[:, 1:] - xy[:, :-1]) for f in (0.25, 0.5, 0.75)]
+        path = torch.cat([xy, *between], dim=1)
+        return (self.signed_distance(path) < 0).any(dim=1)
 
     def params_spec(self) -> str:
         extra = "" if self.form == "smooth" else f",form={self.form}"

@@ -3,10 +3,11 @@
 At reverse step n the denoiser gives x0_hat(x_n); the goal's energy g(unnormalise(x0_hat)) is
 differentiated with respect to x_n through the network (DPS/FreeDoM style), and
 x_{n-1} = step(x_n, x0_hat) - scale * grad; then plan step 0 is inpainted again. Options, all in
-`SamplerSettings`: the scale; how the gradient is normalised (raw, per-sample unit norm, or
-per-waypoint clipping); guiding only the last fraction of the steps; repeated guide iterations
+`SamplerSettings`: the scale and how it follows the noise level over the reverse steps; how the
+gradient is normalised (raw, per-sample unit norm, or per-waypoint clipping); guiding only the last fraction of the steps; repeated guide iterations
 per step; DDIM with fewer steps; and a cheap variant whose gradient is taken on x0_hat without
-back-propagating through the network. Returns the whole distribution with every term's energy.
+back-propagating through the network. Returns the whole distribution with every term's energy,
+and the plan to follow in each (`dog_core.planning.selection`).
 """
 
 from __future__ import annotations
@@ -20,8 +21,11 @@ import torch
 from dog_core.errors import DogError
 from dog_core.goals.goal import Goal
 from dog_core.planning.planner import DiffusionPlanner
+from dog_core.planning.selection import choose, torn, velocity_limits
+from dog_core.planning.waypoints import position_velocity_pairs
 
 GRAD_NORMS = ("raw", "unit", "clip")
+GUIDE_SCHEDULES = ("flat", "sigma", "sigma2")
 
 
 @dataclass(frozen=True)
@@ -39,6 +43,13 @@ class SamplerSettings:
     grad_norm: str = "unit"
     """'raw'; 'unit': each sample's gradient scaled to unit RMS per state; 'clip': per-waypoint norm <= clip."""
     clip: float = 1.0
+    guide_schedule: str = "flat"
+    """How the guidance step follows the noise level sigma_t = sqrt(1 - abar_t) over the reverse
+    steps: 'flat' (the paper's: scale at every step), 'sigma' (scale * sigma_t / sigma_0) or
+    'sigma2' (scale * (sigma_t / sigma_0)^2), sigma_0 the level the run starts from (a warm start
+    starts lower). A step that shrinks with the noise lets the last, nearly clean steps restore
+    the plan's dynamics: pushed as hard there, a plan tears, metres between two of its steps
+    (docs/goals.md, "One sampler for every goal")."""
     guide_fraction: float = 1.0
     """Guide only the last fraction of the reverse steps (1.0: all of them)."""
     guide_iters: int = 1
@@ -54,7 +65,8 @@ class SamplerSettings:
         steps = self.steps or "default"
         how = "through the model" if self.through_model else "on x0_hat"
         return (
-            f"{self.samples} samples, {self.method} {steps} steps, scale {self.scale:g} ({self.grad_norm}, {how}), "
+            f"{self.samples} samples, {self.method} {steps} steps, scale {self.scale:g} ({self.grad_norm}, {how}, "
+            f"{self.guide_schedule}), "
             f"guide fraction {self.guide_fraction:g}, iters {self.guide_iters}"
         )
 
@@ -63,6 +75,8 @@ class SamplerSettings:
             raise DogError(f"samples must be >= 1, got {self.samples}")
         if self.method not in ("ddpm", "ddim"):
             raise DogError(f"method must be 'ddpm' or 'ddim', got {self.method!r}")
+        if self.guide_schedule not in GUIDE_SCHEDULES:
+            raise DogError(f"guide_schedule must be one of {GUIDE_SCHEDULES}, got {self.guide_schedule!r}")
         if self.grad_norm not in GRAD_NORMS:
             raise DogError(f"grad_norm must be one of {GRAD_NORMS}, got {self.grad_norm!r}")
         if not (0.0 < self.warm_fraction <= 1.0):
@@ -81,15 +95,26 @@ class Plan:
     energy: np.ndarray  # [E, N] weighted total (inf where invalid)
     terms: dict[str, np.ndarray]  # name -> [E, N] unweighted
     valid: np.ndarray  # [E, N] False where the goal gave a non-finite energy or gradient
-    chosen: np.ndarray  # [E] index of the lowest-energy valid plan
+    chosen: np.ndarray  # [E] index of the lowest-energy followable plan (`dog_core.planning.selection`)
     seconds: float
     dims: tuple[str, ...] = field(default=())
+    followable: np.ndarray | None = None
+    """[E, N] False where a plan is torn or crosses a region its goal excludes."""
     goal_version: int = -1
     """Which of an `Agent`'s goals it was made for (`Agent.goal_version`); -1 outside an agent."""
 
     def best(self) -> np.ndarray:
         """The chosen plan of each start, [E, H, D]."""
         return self.plans[np.arange(len(self.chosen)), self.chosen]
+
+
+def _step_factor(settings: SamplerSettings, noise_std: float, first_std: float) -> float:
+    """How much of the guidance scale a reverse step takes at noise level `noise_std`
+    (sqrt(1 - abar_t)), for a run whose first reverse step is at `first_std`."""
+    if settings.guide_schedule == "flat":
+        return 1.0
+    r = noise_std / first_std
+    return r if settings.guide_schedule == "sigma" else r * r
 
 
 def _normalise_grad(grad: torch.Tensor, settings: SamplerSettings) -> torch.Tensor:
@@ -132,6 +157,7 @@ def sample_plans(
     if init is not None:
         t_warm = settings.warm_fraction * (diffusion.n_steps - 1)
         schedule = [t for t in schedule if t <= t_warm] or [0]
+    first_std = float(diffusion.sqrt_1m_abar[schedule[0]])
     n_guided = int(round(settings.guide_fraction * len(schedule)))
     guided_from = len(schedule) - n_guided
     guide = settings.scale > 0 and goal.terms and n_guided > 0
@@ -183,7 +209,7 @@ def sample_plans(
         # the last goes with the reverse step.
         for _ in range(settings.guide_iters - 1 if guided else 0):
             _, grad = denoise(x, t, True)
-            x = x - settings.scale * grad
+            x = x - settings.scale * _step_factor(settings, float(diffusion.sqrt_1m_abar[t]), first_std) * grad
             x[:, 0] = cond
         x0, grad = denoise(x, t, guided)
         t_prev = schedule[k + 1] if k + 1 < len(schedule) else -1
@@ -192,7 +218,7 @@ def sample_plans(
         else:
             x = diffusion.ddim_step(x, x0, t, t_prev)
         if grad is not None:
-            x = x - settings.scale * grad
+            x = x - settings.scale * _step_factor(settings, float(diffusion.sqrt_1m_abar[t]), first_std) * grad
         x[:, 0] = cond
 
     phys = norm.unnormalize(x.clamp(-1.0, 1.0) if diffusion.config.clip_denoised else x)
@@ -200,6 +226,10 @@ def sample_plans(
     with torch.no_grad():
         terms = goal.term_energies(phys, history) if goal.terms else {}
         total = goal.energy(phys, history)
+        pairs, step_seconds = position_velocity_pairs(planner)
+        unfollowable = torn(phys, pairs, step_seconds, velocity_limits(norm, pairs))
+        if goal.terms:
+            unfollowable |= goal.excludes(phys)
     bad |= ~torch.isfinite(total)
     if bool(bad.all()):
         raise DogError("the goal's energy or gradient is not finite for any plan (NaN/inf everywhere)")
@@ -207,13 +237,15 @@ def sample_plans(
     shape = (n_starts, n)
     energy = total.reshape(shape).numpy()
     valid = ~bad.reshape(shape).numpy()
-    chosen = np.argmin(np.where(valid, energy, np.inf), axis=1)
+    followable = ~unfollowable.reshape(shape).numpy()
+    chosen = choose(energy, valid, followable)
     return Plan(
         plans=phys.reshape(n_starts, n, planner.horizon, planner.state_dim).numpy(),
         energy=energy,
         terms={k: v.reshape(shape).numpy() for k, v in terms.items()},
         valid=valid,
         chosen=chosen,
+        followable=followable,
         seconds=time.perf_counter() - t0,
         dims=planner.state_dims,
     )

@@ -9,7 +9,7 @@ scene it serves and registers them in the registry.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -88,21 +88,27 @@ class Scene:
 class Scenario:
     """A named goal, the solid obstacles it is run with, and how it is measured.
 
-    The agent settings in `agent` (replan_every, warm_start, lookahead, held_dims) are the ones the
-    scenario was measured with; the CLI's flags override them for all."""
+    A scenario may carry sampler and agent settings of its own (`scale`, `agent`: replan_every,
+    warm_start, lookahead, held_dims) for experiments; the shipped ones carry none, so each runs
+    with the world's defaults like a goal a user types. The CLI's flags override them for all."""
 
     name: str
     goal: str
     obstacles: tuple[str, ...] = ()
-    scale: float = 0.1
-    """Guidance scale it is measured with unless `--scale` says otherwise."""
+    scale: float | None = None
+    """A guidance scale of its own (an option for experiments; the shipped scenarios have none):
+    None runs it at the world's default sampler's, as every typed goal runs."""
     description: str = ""
     """One line saying what it asks, for the tables and the JSON. Success is the goal's own test
     (`Goal.satisfied`): no scenario has a rule of its own."""
     target: tuple[float, ...] | None = None
     """The point whose final distance is reported, where there is one."""
     agent: dict[str, Any] = field(default_factory=dict, compare=False)
-    """`AgentConfig` fields it is measured with (held dims by name)."""
+    """`AgentConfig` fields of its own (held dims by name); empty: the world's."""
+
+    def sampler(self, base: SamplerSettings) -> SamplerSettings:
+        """`base` (the world's defaults with the CLI's flags) at the scenario's own scale, if it has one."""
+        return base if self.scale is None else replace(base, scale=self.scale)
 
 
 @dataclass(frozen=True)

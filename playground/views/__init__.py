@@ -20,9 +20,9 @@ own state exists, and provides:
   (returns the status line), `draw_state(terminated)` (after every env step), `plot(t)` (its plots at the times t);
 - `stop(terminated)`: why a rollout ends here, as (reason, notification colour), or None (the
   session itself ends it on arrival, when the goal's terminal terms hold);
-- `on_reset()`: back at the start state;
-- `initial_scenario()`: the scenario its initial preset shows, whose agent settings the session
-  applies before the first plan (the hopper opens on faster: replan every 2, vx held).
+- `on_reset()`: back at the start state.
+
+A preset sets a goal and nothing else: every goal runs with the world's default sampler and agent.
 """
 
 from __future__ import annotations

@@ -129,10 +129,10 @@ class HopperView:
             h.on_update(lambda _: self._on_weights())
 
     def build_sampler_controls(self) -> None:
-        held = self.initial_scenario().agent.get("held_dims", ())  # the preset the page opens on
+        held = self.world.agent_defaults().held_dims
         self.hold_vx = self.client.gui.add_checkbox(
             "Executor holds vx",
-            "vx" in held,
+            self.world.scene.dim_index("vx") in held,
             hint="hand the executor the hopper's own forward speed, not the plan's (faster's preset)",
         )
         self.hold_vx.on_update(lambda _: self.session.configure_agent())
@@ -150,24 +150,16 @@ class HopperView:
             scales=SECONDS_X,
         )
 
-    def initial_scenario(self):
-        return HOPPER_SCENARIOS[self.preset.value]
-
     def _apply_preset(self) -> None:
         name = self.preset.value
         if name not in HOPPER_PRESETS:
             return
-        s, sc = self.session, HOPPER_SCENARIOS[name]
         self._syncing = True
-        try:
+        try:  # a preset sets its goal's weights, nothing else: every goal runs with the same sampler
             self.speed_w.value, self.height_w.value, self.stay_up_w.value = HOPPER_PRESETS[name]
-            if sc.scale > 0:  # the scale, replan interval and held dims its scenario is measured with
-                s.scale.value = sc.scale
-            s.apply_scenario_agent(sc.agent)
-            self.hold_vx.value = "vx" in sc.agent.get("held_dims", ())
         finally:
             self._syncing = False
-        s.refresh()
+        self.session.refresh()
 
     def _on_weights(self) -> None:
         if self._syncing:

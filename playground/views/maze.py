@@ -10,11 +10,11 @@ energy. A rollout stops on arrival: when the goal's reach (or partial) terms hol
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 import viser
 
-from dog_core.evaluation.bench import BASE_SCALE
 from dog_core.planning.guided import Plan, SamplerSettings
 from dog_core.recording import energy_colors
 from dog_core.shapes import Circle
@@ -45,14 +45,8 @@ def plan_fan_segments(xy: np.ndarray, every: int = FAN_EVERY) -> np.ndarray:
     return seg
 
 
-DEFAULT_SAMPLER = SamplerSettings(samples=64, method="ddim", steps=10, scale=0.07, through_model=True)
-"""The Sampler panel's initial values: `python -m dog_core bench` on the playground's fast planner
-found `warm-ddim10-s0.67` the fastest configuration within 3 points of the paper-faithful
-reference (docs/benchmarks.md: DDIM 10 through the model, warm replans
-re-noised to 50%, guidance at 2/3 of each scenario's scale; ~90 ms per 64-plan warm replan,
-~200 ms for a new goal's cold plan). Its scale 0.0667 is rounded to the slider's step."""
-PRESET_SCALE = DEFAULT_SAMPLER.scale / BASE_SCALE
-"""A preset sets its scenario's scale times this, as the bench runs each scenario for a configuration."""
+PAGE_SAMPLES = 64
+"""Plans per replan on the page: the world's default sampler, with a fan wide enough to see."""
 PREVIEW = SamplerSettings(method="ddim", steps=3, scale=0.3, through_model=False)
 """A new goal is answered twice: first by this cheap sampler (3 DDIM steps, gradient on x0_hat,
 ~40 ms for 64 plans with the fast planner: the bench's `ddim3-x0` at twice its scale, whose chosen plan passed within
@@ -97,10 +91,7 @@ class MazeView(MazeGoalPanel):
         cam.up = (0.0, 0.0, 1.0)
 
     def sampler_defaults(self) -> SamplerSettings:
-        return DEFAULT_SAMPLER
-
-    def preset_scale(self, scenario) -> float:
-        return round(scenario.scale * PRESET_SCALE, 2)  # as the bench measures it
+        return replace(self.world.sampler_defaults(), samples=PAGE_SAMPLES)
 
     # -- what the session asks -----------------------------------------------------------------
     def obstacles(self) -> list:

@@ -170,16 +170,19 @@ class MazeGoalPanel:
             return
         self._edit_rows(lambda _: rows)
 
+    _applying_preset = False
+
     def _apply_preset(self) -> None:
-        """A preset: its scenario's goal, the scale it is measured at, and its agent settings."""
+        """A preset sets its scenario's goal, nothing else: every goal runs with the same sampler."""
         name = self.preset.value
-        if name in self.presets:
-            scenario = self.world.scenarios()[name]
+        if name in self.presets and not self._applying_preset:
             rows = gr.rows_from_spec(self.presets[name], self.dims)
-            self.session.scale.value = self.preset_scale(scenario)
-            self.session.apply_scenario_agent(scenario.agent)
-            self._edit_rows(lambda _: rows)
-            self.preset.value = name
+            self._applying_preset = True
+            try:
+                self._edit_rows(lambda _: rows)  # (which marks the goal custom)
+                self.preset.value = name
+            finally:
+                self._applying_preset = False
 
     # -- clicks and drags ----------------------------------------------------------------------
     def on_scene_click(self, event: viser.SceneClickEvent) -> None:
@@ -263,6 +266,3 @@ class MazeGoalPanel:
             self.session.status.content = f"{shape.to_spec()} would cover the agent"
             return
         self._edit_rows(lambda _: moved, rebuild=False)
-
-    def initial_scenario(self):
-        return self.world.scenarios()[self.preset.value]

@@ -5,12 +5,11 @@ reset seed `seed * 1000 + e`) and steers the same unconditional planner with one
 faster / slower (maximize / minimize vx), higher / lower (maximize / minimize the torso height z).
 Faster also carries a stay-up guard (`above:z=1.225`): asked only for speed, the 8,000-step planner
 traded its torso height for it until the torso collapsed (8 of 10 episodes fell; with the guard 3
-of 20). The 16,000-step planner shipped now keeps its torso far above the guard at faster's scale.
-Faster replans every 2 steps and hands the executor the hopper's own vx, not the plan's (its
-agent settings' `held_dims`): asked mid-flight for a speed-up no action can give, the executor
-folded the leg and the hopper collapsed on landing (docs/hopper.md); the others replan every 4.
-Higher also asks for speed: asked only for height, the planner braked (the data's high windows
-are braking moments) and its torso ended lower; in this data the taller gaits are the faster ones.
+of 20). Every scenario runs with the world's default sampler and agent, as a typed goal does
+(faster measured 1.97 m/s only with settings of its own, replanning every 2 steps with vx held:
+`--replan-every 2 --held-dims vx`; docs/hopper.md). Higher also asks for speed: asked only for
+height, the planner braked (the data's high windows are braking moments) and its torso ended
+lower; in this data the taller gaits are the faster ones.
 An episode ends when the hopper falls (the env's own health test) or after `max_steps`.
 """
 
@@ -25,17 +24,11 @@ STAY_UP = f"above:z={STAY_UP_Z:g},w=100"
 HOPPER_SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
-        Scenario("unguided", "", scale=0.0, description="the planner's own distribution"),
-        Scenario(
-            "faster",
-            f"maximize:vx ; {STAY_UP}",
-            scale=0.1,
-            description="raise the forward speed, torso kept up",
-            agent={"replan_every": 2, "held_dims": ("vx",)},
-        ),
-        Scenario("slower", "minimize:vx", scale=0.4, description="lower the forward speed"),
-        Scenario("higher", "maximize:z ; maximize:vx", scale=0.1, description="raise the torso, without braking"),
-        Scenario("lower", "minimize:z", scale=0.1, description="lower the torso"),
+        Scenario("unguided", "", description="the planner's own distribution"),
+        Scenario("faster", f"maximize:vx ; {STAY_UP}", description="raise the forward speed, torso kept up"),
+        Scenario("slower", "minimize:vx", description="lower the forward speed"),
+        Scenario("higher", "maximize:z ; maximize:vx", description="raise the torso, without braking"),
+        Scenario("lower", "minimize:z", description="lower the torso"),
     )
 }
 

@@ -33,30 +33,26 @@ def final_positions(states: np.ndarray) -> np.ndarray:
 ZERO_SHOT_BOX = "box,x0=3.5,y0=2.5,x1=4.5,y1=4.5"
 HYBRID_FIRE = "circle,cx=4,cy=4,r=0.6"
 
-COLD = {"warm_start": False}
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
-        Scenario("unintentional", "", description="none: the unguided plan distribution", agent=COLD),
+        Scenario("unintentional", "", description="none: the unguided plan distribution"),
         Scenario(
             "to-destination",
             "reach:x=5,y=5,at=any",
             target=(5.0, 5.0),
             description="distance to (5, 5) < 0.5 (the episode ends on arrival)",
         ),
-        Scenario("stay-close", "speed:sign=1", description="none: compare path length with unintentional", scale=0.3),
+        Scenario("stay-close", "speed:sign=1", description="none: compare path length with unintentional"),
         Scenario(
             "move-faraway",
             "speed:sign=-1",
             description="none: compare path length with unintentional",
-            scale=0.3,
-            agent={"warm_start": False, "lookahead": 1},
         ),
         Scenario(
             "direction",
             "direction:dx=1,dy=-1,at=mean",
             description="the end at least 1 m to the right-bottom of the start, within 45 degrees",
-            scale=0.3,
         ),
         Scenario(
             "partial-x1",
@@ -74,7 +70,6 @@ SCENARIOS: dict[str, Scenario] = {
             obstacles=(ZERO_SHOT_BOX,),
             target=(5.0, 3.0),
             description="distance to (5, 3), behind impassable cells, < 0.5 without touching them",
-            scale=0.3,
         ),
         Scenario(
             "hybrid",

@@ -61,7 +61,7 @@ class MazeWorld:
         return PointMazeEnv(layout=self.layout, **kwargs)
 
     def sampler_defaults(self) -> SamplerSettings:
-        return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.1)
+        return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.2, guide_schedule="sigma2")
 
     def agent_defaults(self) -> AgentConfig:
         """Replan every 12 env steps; episodes of 400 steps, or the layout's D4RL length where longer."""
