@@ -220,12 +220,12 @@ def test_bc_baseline_stays_up_for_a_while():
 @pytest.mark.parametrize(
     "flags, expect",
     [
-        ((), {"faster": (4, ()), "slower": (4, ()), "rewards": (4, ())}),  # the world's: no scenario has its own
+        ((), {n: (2, ("vx",)) for n in ("faster", "slower", "rewards")}),  # the world's: no scenario has its own
         (
             ("--replan-every", "3", "--held-dims", "vx,z"),
             {n: (3, ("vx", "z")) for n in ("faster", "slower", "rewards")},
         ),
-        (("--held-dims", "none"), {"faster": (4, ()), "slower": (4, ())}),
+        (("--held-dims", "none"), {"faster": (2, ()), "slower": (2, ())}),
     ],
 )
 def test_cli_replan_and_held_dims_are_the_worlds_unless_given_for_all(flags, expect):

@@ -93,6 +93,8 @@ def evaluate_scenario(
     if method == "rank":
         settings = replace(settings, scale=0.0)
     batch = world.episodes(episodes, seed, start, scenario.obstacles)
+    if not avoid_obstacles:  # the agent adds none either
+        agent_config = replace(agent_config, obstacle_avoid=None)
     agent = Agent(planner, actor, goal, settings, agent_config)
     done_fn = None if go_on else goal.arrival()
     names = None

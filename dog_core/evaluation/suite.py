@@ -9,7 +9,7 @@ Reported per family: success (the goal's test, and no contact with a solid obsta
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -66,6 +66,8 @@ def run_suite(
     ]
     goal = GoalBatch([parse_goal(s, dims) for s in specs])
     batch = world.suite_episodes(cases)
+    if not avoid_obstacles:  # the agent adds none either
+        agent_config = replace(agent_config, obstacle_avoid=None)
     agent = Agent(planner, executor, goal, settings, agent_config)
     rollout = agent.run(batch, seed=seed, done_fn=goal.arrival())
     solid = np.array([bool(c.obstacles) for c in cases])

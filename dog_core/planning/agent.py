@@ -21,6 +21,7 @@ import torch
 
 from dog_core.errors import DogError
 from dog_core.goals.goal import Goal
+from dog_core.goals.obstacles import goal_with_avoid_terms
 from dog_core.planning.episodes import EpisodeBatch
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
@@ -48,6 +49,10 @@ class AgentConfig:
     held_dims: tuple[int, ...] = ()
     """State dims the executor is handed at the current state's value instead of the plan's (the
     hopper's vx; see `dog_core.planning.waypoints.held_waypoints`)."""
+    obstacle_avoid: str | None = None
+    """The parameters of the avoid term `run` adds to the goal for each solid obstacle an episode's
+    env holds and the goal does not already avoid (the world's `obstacle_avoid`, e.g. the env's
+    `reset(options={"obstacles": ...})`); None adds none."""
 
     def __post_init__(self) -> None:
         if self.replan_every < 1 or self.lookahead < 0 or self.max_steps < 1:
@@ -281,6 +286,16 @@ class Agent:
         `episode_names[e]` (default `episode_000`...), and the file is flushed at the end.
         """
         self.reset()  # a run is new episodes: nothing from an earlier run is followed or warm-started
+        own_goal = self.goal
+        if self.config.obstacle_avoid is not None:
+            dims = self.planner.state_dims
+            self.goal = goal_with_avoid_terms(own_goal, batch.solid_obstacles(), self.config.obstacle_avoid, dims)
+        try:
+            return self._run(batch, seed, done_fn, keep_plans, observer, episode_names)
+        finally:
+            self.goal = own_goal
+
+    def _run(self, batch, seed, done_fn, keep_plans, observer, episode_names) -> Rollout:
         n_ep, cfg = batch.n, self.config
         dim = self.planner.state_dim
         states = np.full((n_ep, cfg.max_steps + 1, dim), np.nan, dtype=np.float32)

@@ -25,6 +25,10 @@ class EpisodeBatch(Protocol):
     def step(self, e: int, action: np.ndarray) -> tuple[float, bool]:
         """Advance episode e by one env step; returns (reward, terminated)."""
 
+    def solid_obstacles(self) -> list[tuple[str, ...]]:
+        """Per episode: the shape specs of the solid obstacles its env holds (the agent adds their
+        avoid terms to the goal, `AgentConfig.obstacle_avoid`)."""
+
     def touched_obstacle(self, e: int) -> bool:
         """Whether episode e is now in contact with an added obstacle."""
 

@@ -67,10 +67,17 @@ class HopperWorld:
         return gym.make(ENV_ID, **kwargs)
 
     def sampler_defaults(self) -> SamplerSettings:
-        return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.1)
+        """The paper's flat guidance step at 0.1, 5 DDIM steps: half a replan's cost, replanning
+        twice as often (docs/goals.md, "One sampler for every goal")."""
+        return SamplerSettings(samples=8, method="ddim", steps=5, scale=0.1)
 
     def agent_defaults(self) -> AgentConfig:
-        return AgentConfig(replan_every=4, max_steps=1000, warm_start=False, path_velocity=0.0, lookahead=3)
+        """Replan every 2 steps, cold, the waypoint 3 plan steps ahead with the plan's own
+        velocities, the executor handed the hopper's own vx (`held_dims`): asked for a speed-up
+        in flight no action can give, the executor folded the leg (docs/hopper.md)."""
+        return AgentConfig(
+            replan_every=2, max_steps=1000, warm_start=False, path_velocity=0.0, lookahead=3, held_dims=(VX,)
+        )
 
     def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
         if start is not None:

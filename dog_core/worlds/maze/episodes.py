@@ -42,6 +42,9 @@ class MazeEpisodes:
         env.advance(float(action[0]), float(action[1]))
         return 0.0, False
 
+    def solid_obstacles(self) -> list[tuple[str, ...]]:
+        return [tuple(shape.to_spec() for shape in env.obstacles) for env in self.envs]
+
     def touched_obstacle(self, e: int) -> bool:
         d, env = self.datas[e], self.envs[e]
         obstacles, particle = env._obstacle_geoms, env._particle_geom

@@ -64,8 +64,11 @@ class MazeWorld:
         return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.2, guide_schedule="sigma2")
 
     def agent_defaults(self) -> AgentConfig:
-        """Replan every 12 env steps; episodes of 400 steps, or the layout's D4RL length where longer."""
-        return AgentConfig(replan_every=12, max_steps=max(400, self.scene.max_episode_steps))
+        """Replan every 12 env steps; episodes of 400 steps, or the layout's D4RL length where longer;
+        every solid obstacle an episode's env holds is avoided with `obstacle_avoid`."""
+        return AgentConfig(
+            replan_every=12, max_steps=max(400, self.scene.max_episode_steps), obstacle_avoid=self.obstacle_avoid
+        )
 
     def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
         xy = tuple(self.default_start if start is None else start)
