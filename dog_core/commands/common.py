@@ -35,7 +35,7 @@ class SamplerFlags:
     sample_method: Literal["ddpm", "ddim"] | None = None
     """reverse process (default: the world's, ddim)"""
     steps: int | None = None
-    """reverse steps, evenly spaced (default: the world's, 10)"""
+    """reverse steps, evenly spaced (default: the world's; maze 10, hopper 5)"""
     grad_norm: Literal["raw", "unit", "clip"] | None = None
     """guidance gradient normalisation (default: the world's)"""
     guide_schedule: Literal["flat", "sigma", "sigma2"] | None = None
@@ -60,23 +60,23 @@ class SamplerFlags:
 
 @dataclass
 class AgentFlags:
-    """Closed-loop flags (`AgentConfig`); None: each scenario's own, else the world's default."""
+    """Closed-loop flags (`AgentConfig`); None: the world's default (or a scenario's own, where one carries any)."""
 
     max_steps: int | None = None
     """env steps per episode (default: the world's; maze 400, hopper 1000)"""
     replan_every: int | None = None
-    """env steps between replans (default: each scenario's own, else the world's; maze 12, hopper 4)"""
+    """env steps between replans (default: the world's; maze 12, hopper 2)"""
     held_dims: str | None = None
     """state dims handed to the executor at the state's own value, a comma list or none (default:
-    each scenario's own; the hopper's faster holds vx)"""
+    the world's; the hopper holds vx)"""
     path_velocity: float | None = None
     """share of each waypoint's velocity implied by the plan's positions, 0..1 (default: the world's)"""
     warm_start: bool | None = None
     """replan from the last plans shifted and re-noised (--warm-start / --no-warm-start; default:
-    each scenario's own, else the world's: on in the mazes, off for the hopper)"""
+    the world's: on in the mazes, off for the hopper)"""
     lookahead: int | None = None
-    """plan steps past the one due that each waypoint is taken from (default: each scenario's own,
-    else the world's; maze 0, hopper 3)"""
+    """plan steps past the one due that each waypoint is taken from (default: the world's; maze 0,
+    hopper 3)"""
 
     def agent(self, base, dims: tuple[str, ...]):
         """`base` (an `AgentConfig`) with the flags given, and the names of the fields they set."""
