@@ -4,8 +4,8 @@ At reverse step n the denoiser gives x0_hat(x_n); the goal's energy g(unnormalis
 differentiated with respect to x_n through the network (DPS/FreeDoM style), and
 x_{n-1} = step(x_n, x0_hat) - scale * grad; then plan step 0 is inpainted again. Options, all in
 `SamplerSettings`: the scale and how it follows the noise level over the reverse steps; how the
-gradient is normalised (raw, per-sample unit norm, or per-waypoint clipping); guiding only the last fraction of the steps; repeated guide iterations
-per step; DDIM with fewer steps; and a cheap variant whose gradient is taken on x0_hat without
+gradient is normalised (raw, per-sample unit norm, or per-waypoint clipping); guiding only the
+last fraction of the steps; repeated guide iterations per step; DDIM with fewer steps; and a cheap variant whose gradient is taken on x0_hat without
 back-propagating through the network. Returns the whole distribution with every term's energy,
 and the plan to follow in each (`dog_core.planning.selection`).
 """
@@ -205,11 +205,12 @@ def sample_plans(
     x[:, 0] = cond
     for k, t in enumerate(schedule):
         guided = bool(guide) and k >= guided_from
+        step = settings.scale * _step_factor(settings, float(diffusion.sqrt_1m_abar[t]), first_std)
         # Repeated iterations: the first guide_iters - 1 gradient steps refine x_n in place,
         # the last goes with the reverse step.
         for _ in range(settings.guide_iters - 1 if guided else 0):
             _, grad = denoise(x, t, True)
-            x = x - settings.scale * _step_factor(settings, float(diffusion.sqrt_1m_abar[t]), first_std) * grad
+            x = x - step * grad
             x[:, 0] = cond
         x0, grad = denoise(x, t, guided)
         t_prev = schedule[k + 1] if k + 1 < len(schedule) else -1
@@ -218,7 +219,7 @@ def sample_plans(
         else:
             x = diffusion.ddim_step(x, x0, t, t_prev)
         if grad is not None:
-            x = x - settings.scale * _step_factor(settings, float(diffusion.sqrt_1m_abar[t]), first_std) * grad
+            x = x - step * grad
         x[:, 0] = cond
 
     phys = norm.unnormalize(x.clamp(-1.0, 1.0) if diffusion.config.clip_denoised else x)
