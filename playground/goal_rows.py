@@ -119,6 +119,17 @@ def with_obstacle_moved(rows: list[TermRow], k: int, x: float, y: float) -> list
     raise IndexError(f"no obstacle {k}")
 
 
+def without_obstacle(rows: list[TermRow], k: int) -> list[TermRow]:
+    """The rows without the k-th enabled obstacle (the order `obstacles_of` gives)."""
+    seen = -1
+    for i, row in enumerate(rows):
+        if row.kind == "avoid" and row.enabled:
+            seen += 1
+            if seen == k:
+                return rows[:i] + rows[i + 1 :]
+    raise IndexError(f"no obstacle {k}")
+
+
 def with_waypoint(rows: list[TermRow], x: float, y: float) -> list[TermRow]:
     for k, row in enumerate(rows):
         if row.kind == "follow":

@@ -2,7 +2,8 @@
 world in real time (one env step per env dt of wall time) until paused, reset or told to stop.
 
 A session mixes this in and provides `state`, `env_step`, `sim_time`, `recording`, `status`,
-`last_plan` (the plan followed, if any), `settings()`, `refresh()`, `show_error()`, and three hooks:
+`last_plan` (the plan followed, if any), `settings()`, `refresh()`, `show_error()`,
+`rollout_changed()` (Run began or the rollout ended: the page's buttons and status), and three hooks:
 `_rollout_goal()` (the goal spec and obstacles the recording notes at Run), `_step_rollout()` (one
 env step; a reason to stop, e.g. "fell", or None) and `_reset_world()` (back to the start state).
 """
@@ -34,6 +35,7 @@ class RolloutControls:
         self.running = True
         self._rollout_thread = threading.Thread(target=self._rollout_loop, daemon=True)
         self._rollout_thread.start()
+        self.rollout_changed()
 
     def pause(self) -> None:
         self.running = False
@@ -71,5 +73,6 @@ class RolloutControls:
             self.running = False
         finally:
             path = self.recording.end_rollout(self.env_step, self._stop_reason)
+            self.rollout_changed()
             if path is not None:
-                self.status.content += f"  \nrollout saved: {path}"
+                self.status.say(note=f"rollout saved: {path}")

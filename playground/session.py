@@ -11,6 +11,7 @@ why a rollout stops) is the session's view (playground/views), chosen by `world.
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -18,16 +19,22 @@ import torch
 import viser
 
 from dog_core.errors import DogError
-from dog_core.planning.agent import Agent, AgentConfig, in_force_energies
+from dog_core.goals import Goal
+from dog_core.planning.agent import Agent, in_force_energies
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
+from playground.keys import Keyboard
 from playground.latest_wins import LatestWins
 from playground.rollout_controls import SECONDS_X, RolloutControls
+from playground.sampler_panel import SamplerPanel
 from playground.session_recording import SessionRecording
+from playground.status_line import StatusLine
 
+RTF_EVERY = 10
+"""Env steps between updates of the status line while running."""
 PLOT_COLORS = ["purple", "red", "orange", "green", "blue", "brown", "magenta", "olive"]
 
 
-class Session(RolloutControls):
+class Session(SamplerPanel, RolloutControls):
     """Everything one client sees and does; `view` holds what is particular to the world."""
 
     def __init__(self, client: viser.ClientHandle, shared) -> None:
@@ -48,6 +55,10 @@ class Session(RolloutControls):
         self._series: dict[str, list[float]] = {"t": []}
         self._logged_spec: str | None = None
         self._logged_obstacles: list = []
+        self._seeds = np.random.default_rng()
+        self._plan_line = "no plan yet"
+        self._rtf_mark: tuple[float, int] | None = None
+        self._rtf: float | None = None
         self.worker = LatestWins(f"plan-{client.client_id}", on_error=self.show_error)
         self.recording = SessionRecording(
             client.client_id,
@@ -67,75 +78,68 @@ class Session(RolloutControls):
     # -- GUI ---------------------------------------------------------------------------------
     def _build_gui(self) -> None:
         gui, view = self.client.gui, self.view
+        self.keyboard = Keyboard(
+            self.client,
+            {
+                "run_pause": self.run_or_pause,
+                "step": self.step_once,
+                "reset": self.reset,
+                "remove": self.remove_selected,
+                "help": self.keyboard_help,
+            },
+        )
         view.build_goal_controls()
-        d = self.sampler_defaults = view.sampler_defaults()
-        agent = self.world.agent_defaults()
-        actors = ["executor"] + (["PD controller"] if self.world.pd_controller() is not None else [])
-        with gui.add_folder("Sampler"):
-            self.samples = gui.add_slider("Samples", 2, 256, 2, d.samples)
-            self.steps = gui.add_slider("Diffusion steps", 1, 100, 1, d.steps or 100)
-            self.scale = gui.add_slider("Guidance scale", 0.0, 1.0, 0.01, d.scale)
-            self.gradient = gui.add_dropdown(
-                "Gradient",
-                ["on x0_hat", "through model"],
-                initial_value="through model" if d.through_model else "on x0_hat",
-            )
-            self.warm = gui.add_checkbox(
-                "Warm-start replans", agent.warm_start, hint="while running: refine the last plans"
-            )
-            self.grad_norm = gui.add_dropdown("Gradient norm", ["unit", "raw", "clip"], initial_value=d.grad_norm)
-            self.replan = gui.add_slider("Replan every (steps)", 1, 100, 1, agent.replan_every)
-            self.method = gui.add_dropdown("Method", ["guided", "sample-and-rank"], initial_value="guided")
-            self.actor = gui.add_dropdown("Actor", actors, initial_value="executor")
-            view.build_sampler_controls()
+        self._build_sampler_panel()
         with gui.add_folder("Run") as self.run_folder:
-            run, pause, step, reset = (gui.add_button(n) for n in ("Run", "Pause", "Step", "Reset"))
+            self.run_button = gui.add_button("Run", icon=viser.Icon.PLAYER_PLAY, hint="run the robot in MuJoCo (space)")
+            self.pause_button = gui.add_button(
+                "Pause", icon=viser.Icon.PLAYER_PAUSE, disabled=True, hint="pause the robot (space)"
+            )
+            step = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT, hint="one env step while paused (s)")
+            reset = gui.add_button("Reset", icon=viser.Icon.REFRESH, hint="back to the start state (r)")
             self.record = gui.add_checkbox("Record session", False, hint="record to a new .rrd; download it on stop")
-            self.status = gui.add_markdown("ready")
+            self.status = StatusLine(gui.add_markdown(""))
             view.build_run_controls()
             self.energy_plot = self._make_energy_plot(["total"])
-        for h in (self.samples, self.steps, self.scale, self.grad_norm, self.gradient, self.method):
-            h.on_update(lambda _: self.refresh())
-        for h in (self.replan, self.warm):
-            h.on_update(lambda _: self.configure_agent())
-        self.actor.on_update(lambda _: self._set_actor())
-        run.on_click(lambda _: self.run())
-        pause.on_click(lambda _: self.pause())
+        with gui.add_folder("Display"):
+            self.overlay = gui.add_checkbox(
+                "Unguided overlay",
+                False,
+                hint="also sample the fan from the same noise without the goal, in grey (costs a second sample)",
+            )
+            self.legend = gui.add_markdown("")
+        self.overlay.on_update(lambda _: self._toggle_overlay())
+        self.run_button.on_click(lambda _: self.run())
+        self.pause_button.on_click(lambda _: self.pause())
         step.on_click(lambda _: self.step_once())
         reset.on_click(lambda _: self.reset())
         self.record.on_update(lambda _: self._toggle_recording())
 
-    def settings(self) -> SamplerSettings:
-        """The Sampler panel's settings (over the view's defaults for what the panel does not show)."""
-        scale = 0.0 if self.method.value == "sample-and-rank" else float(self.scale.value)
-        return replace(
-            self.sampler_defaults,
-            samples=int(self.samples.value),
-            steps=int(self.steps.value),
-            scale=scale,
-            grad_norm=self.grad_norm.value,
-            through_model=self.gradient.value == "through model",
-        )
+    # -- keys ----------------------------------------------------------------------------------
+    def run_or_pause(self) -> None:
+        self.pause() if self.running else self.run()
 
-    def agent_config(self) -> AgentConfig:
-        """The world's agent settings with the panel's replan interval and warm start, and the view's own."""
-        return replace(
-            self.world.agent_defaults(),
-            replan_every=int(self.replan.value),
-            warm_start=bool(self.warm.value),
-            **self.view.agent_overrides(),
-        )
+    def remove_selected(self) -> None:
+        """Delete: the view removes its selected obstacle, if it has obstacles and one is selected."""
+        remove = getattr(self.view, "remove_selected", None)
+        if remove is None:
+            self.client.add_notification("Nothing to remove", "this world has no obstacles.", auto_close_seconds=3.0)
+        else:
+            remove()
 
-    def configure_agent(self) -> None:
-        """A control of the closed loop changed: the agent takes it from its next step on."""
-        if getattr(self, "agent", None) is not None:  # not while the page is being built
-            self.agent.config = self.agent_config()
+    def keyboard_help(self) -> None:
+        self.keyboard.show_help(getattr(self.view, "help_lines", ()))
 
-    def _actor(self):
-        return self.world.pd_controller() if self.actor.value == "PD controller" else self.shared.executor
-
-    def _set_actor(self) -> None:
-        self.agent.executor = self._actor()
+    def rollout_changed(self) -> None:
+        """Run started or the rollout ended: Run and Pause enabled for what can be done now."""
+        self._rtf_mark, self._rtf = None, None
+        self.run_button.disabled, self.pause_button.disabled = self.running, not self.running
+        with self.lock:
+            step, t = self.env_step, self.sim_time
+        if self.running:
+            self.status.say(robot=f"running from step {step}")
+        else:
+            self.status.say(robot=f"{self._stop_reason} at step {step} ({t:.2f} s)")
 
     def _new_agent(self) -> Agent:
         planner = self.shared.planner
@@ -168,7 +172,7 @@ class Session(RolloutControls):
         """Redraw the goal now and request a new plan in the background (latest wins)."""
         self._log_goal_changes()
         self.view.draw_goal()
-        self.status.content = "planning..." + (" (running)" if self.running else "")
+        self.status.say(planner="planning...")
         self.request_plan()
 
     def request_plan(self) -> None:
@@ -188,8 +192,9 @@ class Session(RolloutControls):
         if self._preview(goal, state, history, anchor, skip=self.running and same_goal) and self.worker.has_pending:
             return  # a newer request supersedes this one; its own plan follows
         warm = self.running and agent.config.warm_start
+        seed = int(self._seeds.integers(2**31))  # kept, so the unguided overlay can start from the same noise
         with self.shared.plan_lock:  # the model is shared; torch threads are better used by one call
-            plan = agent.plan(state[None], step, history=history, seed=None, warm=warm)
+            plan = agent.plan(state[None], step, history=history, seed=seed, warm=warm)
         with self.lock:
             if self.agent is not agent:  # Reset while it was planning: the plan is for a finished episode
                 return
@@ -200,6 +205,27 @@ class Session(RolloutControls):
         self.recording.replan(step, plan, goal.to_spec(), settings.describe())
         if not self.closed:  # a plan that finishes after its tab closed has no page to go to
             self._show_plan(plan, anchor)
+            if self.overlay.value and not self.worker.has_pending:
+                self._draw_unguided(state, settings, seed, anchor, plan)
+
+    def _draw_unguided(self, state: np.ndarray, settings: SamplerSettings, seed: int, anchor, plan: Plan) -> None:
+        """The fan the same noise gives without the goal (scale 0, same seed, samples and steps),
+        so the page can show what the goal changed. Cold: a warm-started plan began from the last
+        plans, which the unguided fan does not have."""
+        self.status.say(planner=f"{self._plan_line}; sampling the unguided overlay...")
+        with self.shared.plan_lock:
+            unguided = sample_plans(self.shared.planner, Goal([]), state[None], replace(settings, scale=0.0), seed=seed)
+        if not self.closed and self.overlay.value:
+            self.view.draw_unguided(unguided, anchor)
+            self._show_plan(plan, anchor, redraw=False)
+
+    def _toggle_overlay(self) -> None:
+        if self.overlay.value:
+            self.refresh()  # a replan draws the overlay beside it
+        else:
+            self.view.draw_unguided(None, None)
+            if self.last_plan is not None:
+                self._show_plan(self.last_plan, self.view.anchor(), redraw=False)
 
     def _preview(self, goal, state: np.ndarray, history, anchor, skip: bool) -> bool:
         """Draw the view's cheap `preview` distribution first when the panel's own settings are slow
@@ -210,6 +236,7 @@ class Session(RolloutControls):
             return False
         quick = replace(quick, samples=settings.samples, grad_norm=settings.grad_norm, clip=settings.clip)
         hist = torch.from_numpy(history) if history is not None else None
+        self.status.say(planner="planning: a quick preview first...")
         with self.shared.plan_lock:
             plan = sample_plans(self.shared.planner, goal, state[None], quick, seed=0, history=hist)
         if not self.closed:
@@ -217,14 +244,20 @@ class Session(RolloutControls):
             self._show_plan(plan, anchor, f"preview: {plan.seconds * 1000:.0f} ms ({steps}), refining...")
         return True
 
-    def _show_plan(self, plan: Plan, anchor, status: str | None = None) -> None:
-        line = self.view.draw_plan(plan, anchor)
-        self.status.content = (status or line) + (" (running)" if self.running else "")
+    def _show_plan(self, plan: Plan, anchor, status: str | None = None, redraw: bool = True) -> None:
+        """Draw a plan (`redraw=False`: only its legend and status) and say what the planner did."""
+        line = self.view.draw_plan(plan, anchor) if redraw else self._plan_line
+        if status is None:
+            self._plan_line = line
+        self.legend.content = self.view.legend(plan, self.overlay.value)
+        self.status.say(
+            planner=status or f"{line}; idle until the next change" + (" or replan" if self.running else "")
+        )
 
     def show_error(self, e: BaseException) -> None:
         msg = str(e) if isinstance(e, DogError) else f"{type(e).__name__}: {e}"
         self.client.add_notification("Error", msg, auto_close_seconds=6.0, color="red")
-        self.status.content = f"error: {msg}"
+        self.status.say(planner=f"error: {msg}")
         self.recording.event(self.env_step, f"error shown: {msg}", level="ERROR")
 
     # -- recording -----------------------------------------------------------------------------
@@ -275,13 +308,17 @@ class Session(RolloutControls):
             self.history = [self.state.copy()]
         self.view.on_reset()
         self._logged_spec, self._logged_obstacles = None, []
+        self.status.say(robot="at the start (step 0)")
 
     def step_once(self) -> None:
         if not self.running:
             self._advance()
+            self.status.say(robot=f"paused at step {self.env_step} ({self.sim_time:.2f} s)")
 
     def _step_rollout(self) -> str | None:
         stop = self._advance()
+        if self.env_step % RTF_EVERY == 0:
+            self._say_running()
         if stop is None:
             return None
         reason, color = stop
@@ -290,6 +327,17 @@ class Session(RolloutControls):
         )
         self.recording.event(self.env_step, f"{reason} in {self.sim_time:.2f} s")
         return reason
+
+    def _say_running(self) -> None:
+        """The robot's part of the status line while running: the step, the sim time and the
+        real-time factor (sim seconds per wall second, smoothed over the last few updates)."""
+        now, step = time.perf_counter(), self.env_step
+        mark, self._rtf_mark = self._rtf_mark, (now, step)
+        if mark is not None and step > mark[1] and now > mark[0]:
+            rtf = (step - mark[1]) * self.dt / (now - mark[0])
+            self._rtf = rtf if self._rtf is None else 0.7 * self._rtf + 0.3 * rtf
+        rtf = f", {self._rtf:.2f}x real time" if self._rtf is not None else ""
+        self.status.say(robot=f"running: step {step}, {self.sim_time:.2f} s{rtf}")
 
     def _advance(self) -> tuple[str, str] | None:
         """One env step of the closed loop; returns why the rollout stops here, if it does."""
@@ -301,6 +349,7 @@ class Session(RolloutControls):
             self._new_batch(state)
         agent, t = self.agent, self.env_step
         if not agent.following:  # nothing to follow yet: wait for the first plan
+            self.status.say(robot="waiting for the first plan")
             self.request_plan()
             self.worker.wait_idle(timeout=60.0)
             if not agent.following:

@@ -8,16 +8,31 @@ notification in that tab and the server keeps serving.
 
 from __future__ import annotations
 
+import io
 import time
 
 import numpy as np
 import pytest
+from PIL import Image
 from viser_client import ViserTestClient, free_port
 
+from dog_core.recording import energy_colors
 from dog_core.worlds.maze.scenarios import SCENARIOS
 from playground import goal_rows as gr
 from playground.app import Playground, PlaygroundConfig
+from playground.keys import KEYS
+from playground.plan_fan import FAN_STYLE
 from playground.views.maze import plan_fan_segments
+from playground.views.meshes import FLOOR_RGB
+
+CONTROL_TYPES = {
+    "GuiSliderMessage",
+    "GuiButtonMessage",
+    "GuiCheckboxMessage",
+    "GuiDropdownMessage",
+    "GuiTextMessage",
+    "GuiNumberMessage",
+}
 
 
 @pytest.fixture(scope="module")
@@ -105,11 +120,11 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
         assert nearest(preview_chosen, x, y) < 0.5, "the preview already heads for the new target"
 
         # A row's parameter box edits that term: the target moves to the typed point.
-        client.set_gui("params 0: reach", "x=4,y=2.5,at=any")
+        client.set_gui("params", "x=4,y=2.5,at=any", folder="reach")
         assert client.wait(lambda: gr.target_of(session.view.rows, session.dims) == (4.0, 2.5), 20)
         assert client.wait(lambda: (client.position("/session/target") or (0, 0))[:2] == (4.0, 2.5), 20)
         client.click_floor(2.0, 4.0)  # and a click writes the box back
-        assert client.wait(lambda: client.gui_value("params 0: reach") == "x=2,y=4,at=any", 20)
+        assert client.wait(lambda: client.gui_value("params", folder="reach") == "x=2,y=4,at=any", 20)
 
         # A slider typed on the page re-plans with its value (and the fan has that many plans).
         client.set_gui("Samples", 16)
@@ -182,10 +197,10 @@ def test_bad_input_gets_a_notification_and_the_server_keeps_serving(app):
             assert named in client.notifications()[-1][1], client.notifications()[-1]
             assert gr.target_of(session.view.rows, session.dims) == target  # nothing lost
         # A bad edit of a row's parameters is refused, and its box shows the term in force again.
-        client.set_gui("params 0: reach", "x=nope")
+        client.set_gui("params", "x=nope", folder="reach")
         assert client.wait(lambda: told("Error", len(bad_specs) + 1), 20)
         assert "nope" in client.notifications()[-1][1]
-        assert client.wait(lambda: client.gui_value("params 0: reach") == gr.params_of(session.view.rows[0]), 20)
+        assert client.wait(lambda: client.gui_value("params", folder="reach") == gr.params_of(session.view.rows[0]), 20)
         assert gr.target_of(session.view.rows, session.dims) == target
         # A typed expression that overflows for every plan (e^50 squared is inf in float32): it
         # parses, the planner refuses it, in this tab.
@@ -209,3 +224,119 @@ def test_bad_input_gets_a_notification_and_the_server_keeps_serving(app):
         assert client.closed_reason is None
     finally:
         client.close()
+
+
+def newest_points(client, name: str) -> np.ndarray | None:
+    fans = client.line_segments(name)
+    return fans[-1] if fans else None
+
+
+def test_the_fan_reads_at_a_glance_and_the_unguided_overlay_comes_only_when_asked(app):
+    """Best plans bright and thicker, the chosen one thickest, endpoints as a density where the
+    plans end, a legend; the grey unguided fan only while toggled, from the same noise."""
+    client, session = connect(app, set())
+    try:
+        x, y = 4.0, 1.0
+        client.click_floor(x, y)
+        assert client.wait(lambda: gr.target_of(session.view.rows, session.dims) == (x, y), 60)
+        assert session.worker.wait_idle(120)
+        settled(client)
+        n, horizon = session.settings().samples, session.shared.planner.horizon
+        per_plan = len(plan_fan_segments(np.zeros((1, horizon, 2)))[0])
+        fan, best, chosen = (client.latest(k) for k in ("/session/plans", "/session/plans_best", "/session/chosen"))
+        assert fan["props"]["thickness"] < best["props"]["thickness"] < chosen["props"]["thickness"]
+        assert newest_points(client, "/session/plans_best").shape[0] == FAN_STYLE.best * per_plan
+        # Brightness by rank: the lowest-energy plan in its full energy colour, the highest faded
+        # nearly into the floor (a line has no alpha: the fade is mixed into its colour).
+        drawn = np.asarray(fan["props"]["colors"], np.float32).reshape(n, per_plan, 2, 3)[:, 0, 0]
+        energy = session.last_plan.energy[0]
+        full = energy_colors(energy).astype(np.float32)
+        order = np.argsort(np.where(np.isfinite(energy), energy, np.inf), kind="stable")  # invalid plans last
+        good, bad = order[0], order[-1]
+        np.testing.assert_allclose(drawn[good], full[good], atol=1)
+        floor = np.array(FLOOR_RGB, np.float32)
+        assert np.abs(drawn[bad] - floor).max() <= FAN_STYLE.faint * np.abs(full[bad] - floor).max() + 1
+        # The endpoints are a density image, not dots, and it is densest where plans end.
+        ends_msg = client.latest("/session/ends")
+        assert ends_msg["type"] == "ImageMessage"
+        image = np.asarray(Image.open(io.BytesIO(bytes(ends_msg["props"]["_data"]))))
+        x0, y0, x1, y1 = session.view.layout.bounds
+        row, col = np.unravel_index(np.argmax(image[..., 3]), image.shape[:2])
+        peak = (x0 + (col + 0.5) * (x1 - x0) / image.shape[1], y0 + (row + 0.5) * (y1 - y0) / image.shape[0])
+        ends = newest_points(client, "/session/plans").reshape(n, per_plan, 2, 3)[:, -1, 1, :2]
+        assert np.hypot(ends[:, 0] - peak[0], ends[:, 1] - peak[1]).min() < 0.2, (peak, ends)
+        assert "white, thickest" in client.markdown_starting("**colour = energy**")
+        assert client.latest("/session/unguided") is None  # off by default
+
+        client.set_gui("Unguided overlay", True)
+        assert client.wait(lambda: client.latest("/session/unguided") is not None, 60)
+        assert session.worker.wait_idle(120)
+        settled(client)
+        grey = newest_points(client, "/session/unguided")
+        assert grey.shape == newest_points(client, "/session/plans").shape
+        assert "grey" in client.markdown_starting("**colour = energy**")
+        # From the same noise: with the goal removed the guided fan is the unguided one.
+        client.set_gui("Spec", "")
+        assert client.wait(lambda: session.view.rows == [], 20) and session.worker.wait_idle(120)
+        settled(client)
+        guided, grey = newest_points(client, "/session/plans"), newest_points(client, "/session/unguided")
+        np.testing.assert_allclose(guided[..., :2], grey[..., :2], atol=1e-4)
+        client.set_gui("Unguided overlay", False)
+        assert client.wait(lambda: client.latest("/session/unguided") is None, 20)
+    finally:
+        client.close()
+    assert client.wait(lambda: len(app.sessions) == 0, 20)
+
+
+def test_term_cards_keys_tooltips_and_the_status_line(app):
+    client, session = connect(app, set())
+    try:
+        # Every control the page shows has a tooltip.
+        controls = [m for m in client.gui_elements().values() if m["type"] in CONTROL_TYPES]
+        assert len(controls) > 15
+        assert [m["props"]["label"] for m in controls if not m["props"].get("hint")] == []
+        # A term is a card: a folder named by the term with short labels inside.
+        client.set_gui("Click sets", "circle")
+        assert client.wait(lambda: session.view.mode.value == "circle", 20)
+        client.click_floor(4.0, 4.0)
+        assert client.wait(lambda: len(gr.obstacles_of(session.view.rows, session.dims)) == 1, 20)
+        for card in ("reach", "avoid"):
+            for label in ("weight", "params", "on", "remove"):
+                client.gui_uuid(label, folder=card)  # raises if the card lacks it
+        assert client.gui_value("params", folder="avoid").startswith("circle,cx=4,cy=4")
+        # Delete removes the selected obstacle (the one drawn last); the card's remove icon the same.
+        client.trigger(KEYS["remove"].does.capitalize())
+        assert client.wait(lambda: gr.obstacles_of(session.view.rows, session.dims) == [], 20)
+        client.click_floor(4.0, 4.0)
+        assert client.wait(lambda: len(gr.obstacles_of(session.view.rows, session.dims)) == 1, 20)
+        client.press("remove", folder="avoid")
+        assert client.wait(lambda: gr.obstacles_of(session.view.rows, session.dims) == [], 20)
+        client.set_gui("Click sets", "target")
+        # The keys are commands bound to space, S, R and Delete.
+        hotkeys = {m["props"]["hotkey"] for m in client.snapshot() if m["type"] == "RegisterCommandMessage"}
+        assert {"space", "S", "R", "delete"} <= hotkeys
+        assert session.worker.wait_idle(120)
+        client.trigger(KEYS["step"].does.capitalize())
+        assert client.wait(lambda: session.env_step == 1, 20)
+        assert client.wait(lambda: "paused at step 1" in client.markdown_starting("**planner**"), 20)
+        client.trigger(KEYS["run_pause"].does.capitalize())  # space: run
+        assert client.wait(lambda: session.running, 20)
+        run = next(
+            m
+            for m in client.gui_elements().values()
+            if m["type"] == "GuiButtonMessage" and m["props"]["label"] == "Run"
+        )
+        assert client.wait(lambda: client.gui_elements()[run["uuid"]]["props"]["disabled"], 20)
+        assert client.wait(lambda: "x real time" in client.markdown_starting("**planner**"), 30)
+        assert "**robot** running" in client.markdown_starting("**planner**")
+        client.trigger(KEYS["run_pause"].does.capitalize())  # space again: pause
+        assert client.wait(lambda: not session.running, 20)
+        assert client.wait(lambda: "paused at step" in client.markdown_starting("**planner**"), 20)
+        client.trigger(KEYS["reset"].does.capitalize())
+        assert client.wait(lambda: session.env_step == 0, 20)
+        client.press("Help")
+        assert client.wait(lambda: any(m["type"] == "GuiModalMessage" for m in client.snapshot()), 20)
+        assert client.wait(lambda: any("**space**: run / pause" in m for m in client.markdowns()), 20)
+    finally:
+        client.close()
+    assert client.wait(lambda: len(app.sessions) == 0, 20)

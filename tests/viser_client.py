@@ -121,27 +121,58 @@ class ViserTestClient:
             )
         )
 
-    def set_gui(self, label: str, value: Any) -> None:
-        self.send(vm.GuiUpdateMessage(uuid=self.gui_uuid(label), updates={"value": value}))
+    def set_gui(self, label: str, value: Any, folder: str | None = None) -> None:
+        self.send(vm.GuiUpdateMessage(uuid=self.gui_uuid(label, folder), updates={"value": value}))
 
-    def press(self, label: str) -> None:
-        self.set_gui(label, True)
+    def press(self, label: str, folder: str | None = None) -> None:
+        self.set_gui(label, True, folder)
+
+    def trigger(self, label: str) -> None:
+        """Trigger a command (what its hotkey or the command palette does in the page)."""
+        for m in reversed(self.snapshot()):
+            if m["type"] == "RegisterCommandMessage" and m["props"]["label"] == label:
+                self.send(vm.CommandTriggerMessage(uuid=m["uuid"]))
+                return
+        raise KeyError(f"no command labelled {label!r} reached this client")
 
     # -- what the page would show ------------------------------------------------------------
     def snapshot(self) -> list[dict[str, Any]]:
         with self._lock:
             return list(self.messages)
 
-    def gui_uuid(self, label: str) -> str:
-        """The newest GUI element with this label (rows are rebuilt on goal edits)."""
+    def gui_uuid(self, label: str, folder: str | None = None) -> str:
+        """The newest GUI element with this label (rows are rebuilt on goal edits), inside the
+        newest folder labelled `folder` if given (each goal term's card repeats its labels)."""
+        container = self.gui_uuid(folder) if folder is not None else None
         for m in reversed(self.snapshot()):
             if m["type"].startswith("Gui") and m.get("props", {}).get("label") == label and "uuid" in m:
-                return m["uuid"]
-        raise KeyError(f"no GUI element labelled {label!r} reached this client")
+                if container is None or m.get("container_uuid") == container:
+                    return m["uuid"]
+        raise KeyError(f"no GUI element labelled {label!r} reached this client" + (f" in {folder!r}" if folder else ""))
 
-    def gui_value(self, label: str) -> Any:
+    def gui_elements(self) -> dict[str, dict[str, Any]]:
+        """Every GUI element this client holds now (created and not removed since), by uuid."""
+        out: dict[str, dict[str, Any]] = {}
+        for m in self.snapshot():
+            if m["type"] == "GuiRemoveMessage":
+                out.pop(m["uuid"], None)
+            elif m["type"].startswith("Gui") and "props" in m and "uuid" in m:
+                out[m["uuid"]] = m
+            elif m["type"] == "GuiUpdateMessage" and m["uuid"] in out:
+                out[m["uuid"]]["props"].update({k: v for k, v in m["updates"].items() if k != "value"})
+        return out
+
+    def markdowns(self) -> list[str]:
+        """The text of every markdown element this client shows now (status line, legend, help)."""
+        return [m["props"]["_markdown"] for m in self.gui_elements().values() if m["type"] == "GuiMarkdownMessage"]
+
+    def markdown_starting(self, prefix: str) -> str:
+        """The text of the markdown element that starts with `prefix` ("" if none)."""
+        return next((m for m in self.markdowns() if m.startswith(prefix)), "")
+
+    def gui_value(self, label: str, folder: str | None = None) -> Any:
         """The element's value as this client last heard it (its creation, then any updates)."""
-        uuid, value = self.gui_uuid(label), None
+        uuid, value = self.gui_uuid(label, folder), None
         for m in self.snapshot():
             if m.get("uuid") == uuid:
                 if m["type"] == "GuiUpdateMessage":
@@ -166,6 +197,21 @@ class ViserTestClient:
             elif m["type"] == "SceneNodeUpdateMessage" and m["name"] == name and "points" in m["updates"]:
                 out.append(np.asarray(m["updates"]["points"], np.float32).reshape(-1, 2, 3))
         return out
+
+    def latest(self, name: str) -> dict[str, Any] | None:
+        """The scene node `name` as this client holds it now: the message that created it, its
+        props updated in place since (None: never created, or removed since)."""
+        found = None
+        for m in self.snapshot():
+            if m.get("name") != name:
+                continue
+            if m["type"] == "RemoveSceneNodeMessage":
+                found = None
+            elif m["type"] == "SceneNodeUpdateMessage" and found is not None:
+                found = {**found, "props": {**found["props"], **m["updates"]}}
+            elif "props" in m:
+                found = m
+        return found
 
     def position(self, name: str) -> tuple[float, float, float] | None:
         """Where this client last placed a scene node (None: never created, or removed since)."""

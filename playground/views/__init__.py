@@ -18,6 +18,10 @@ own state exists, and provides:
 - `anchor()` (read under the session's lock when a plan starts: what its drawing is placed from),
   `draw_static()`, `draw_goal()` (on every goal or setting change), `draw_plan(plan, anchor)`
   (returns the status line), `draw_state(terminated)` (after every env step), `plot(t)` (its plots at the times t);
+- `draw_unguided(plan, anchor)` (the unguided fan from the same noise, in grey; `None` removes
+  it) and `legend(plan, unguided)` (the markdown that says what the fan's colours mean);
+- optionally `remove_selected()` (the Delete key; a view without obstacles leaves it out) and
+  `help_lines` (extra lines for the help);
 - `stop(terminated)`: why a rollout ends here, as (reason, notification colour), or None (the
   session itself ends it on arrival, when the goal's terminal terms hold);
 - `on_reset()`: back at the start state.

@@ -27,7 +27,9 @@ from dog_core.worlds.hopper.env import STATE_DIMS, VX, Z
 from dog_core.worlds.hopper.episodes import HopperEpisodes
 from dog_core.worlds.hopper.pose import HopperPoser, integrate_x
 from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS, STAY_UP_Z
+from playground.plan_fan import FAN_STYLE, best_plans, fan_colors, legend, plans_and_energy, segment_colors
 from playground.rollout_controls import SECONDS_X
+from playground.views.meshes import FLOOR_RGB
 
 
 class HopperWeights(NamedTuple):
@@ -91,6 +93,7 @@ class HopperView:
         self._syncing = False
         self._vx: list[float] = []
         self._z: list[float] = []
+        self._unguided = None
 
     @staticmethod
     def draw_world(server: viser.ViserServer, world) -> None:
@@ -99,7 +102,7 @@ class HopperView:
         sc.set_up_direction("+z")
         floor = trimesh.creation.box(extents=(80.0, 2.0, 0.02))
         floor.apply_translation((38.0, 0.0, -0.01))
-        floor.visual = trimesh.visual.ColorVisuals(floor, vertex_colors=np.tile([60, 80, 100, 255], (8, 1)))
+        floor.visual = trimesh.visual.ColorVisuals(floor, vertex_colors=np.tile([*FLOOR_RGB, 255], (8, 1)))
         sc.add_mesh_trimesh("/world/floor", floor)
         stripes = np.array([[[k, -1.0, 0.001], [k, 1.0, 0.001]] for k in range(-2, 79)], np.float32)
         sc.add_line_segments("/world/metres", stripes, (120, 140, 160), thickness=0.01)
@@ -113,7 +116,12 @@ class HopperView:
     def build_goal_controls(self) -> None:
         gui = self.client.gui
         with gui.add_folder("Goal"):
-            self.preset = gui.add_dropdown("Preset", ["(custom)", *HOPPER_PRESETS], initial_value="faster")
+            self.preset = gui.add_dropdown(
+                "Preset",
+                ["(custom)", *HOPPER_PRESETS],
+                initial_value="faster",
+                hint="the sliders of one of the hopper's scenarios",
+            )
             self.speed_w = gui.add_slider("Speed weight", -1.0, 1.0, 0.05, 1.0, hint="+ faster, - slower")
             self.height_w = gui.add_slider("Height weight", -1.0, 1.0, 0.05, 0.0, hint="+ higher, - lower")
             self.stay_up_w = gui.add_slider(
@@ -229,19 +237,49 @@ class HopperView:
         self.spec_text.content = f"goal: `{self.goal_spec() or '(none)'}`"
 
     def draw_plan(self, plan: Plan, x0: float) -> str:
-        plans, energy = plan.plans[0], plan.energy[0]
+        """The chosen plan as ghost poses and its torso path thickest in white; every plan's torso
+        path faded by rank, the best few again thicker (playground/plan_fan.py)."""
+        plans, energy = plans_and_energy(plan)
         ghosts = self.ghost_poser.plan_segments(x0, plans[plan.chosen[0]], self.plan_dt, every=4)
         sc = self.client.scene
         sc.add_line_segments("/session/ghosts", ghosts.reshape(-1, 2, 3), GHOST_RGB, thickness=0.02)
-        x = integrate_x(np.full(len(plans), x0), plans[..., VX], self.plan_dt)
-        torso = np.stack([x, np.full_like(x, 0.3), plans[..., Z]], axis=-1).astype(np.float32)
-        seg = np.stack([torso[:, :-1], torso[:, 1:]], axis=2).reshape(-1, 2, 3)
-        cols = np.repeat(energy_colors(energy)[:, None, :], plans.shape[1] - 1, axis=1).reshape(-1, 3)
-        sc.add_line_segments("/session/plans", seg, np.repeat(cols[:, None], 2, axis=1), thickness=0.008)
+        seg = self._torso_segments(plans, x0)
+        per_plan = seg.shape[1]
+        cols = segment_colors(fan_colors(energy, FLOOR_RGB), per_plan)
+        sc.add_line_segments("/session/plans", seg.reshape(-1, 2, 3), cols, thickness=FAN_STYLE.thin)
+        best = best_plans(energy)
+        sc.add_line_segments(
+            "/session/plans_best",
+            seg[best].reshape(-1, 2, 3),
+            segment_colors(energy_colors(energy)[best], per_plan),
+            thickness=FAN_STYLE.thick,
+        )
+        sc.add_line_segments("/session/chosen", seg[plan.chosen[0]], (255, 255, 255), thickness=FAN_STYLE.chosen / 2)
         mean_vx, mean_z = float(plans[..., VX].mean()), float(plans[..., Z].mean())
         return (
             f"plan: {plan.seconds * 1000:.0f} ms, {len(plans)} samples; planned vx {mean_vx:.2f} m/s, z {mean_z:.2f} m"
         )
+
+    def _torso_segments(self, plans: np.ndarray, x0: float, y: float = 0.3) -> np.ndarray:
+        """[N, H, D] plans -> [N, H - 1, 2, 3] torso paths (x integrated from the planned vx)."""
+        x = integrate_x(np.full(len(plans), x0), plans[..., VX], self.plan_dt)
+        torso = np.stack([x, np.full_like(x, y), plans[..., Z]], axis=-1).astype(np.float32)
+        return np.stack([torso[:, :-1], torso[:, 1:]], axis=2)
+
+    def draw_unguided(self, plan: Plan | None, x0: float | None) -> None:
+        """The unguided torso paths from the same noise, in grey behind the guided ones (None: remove)."""
+        if plan is None:
+            if self._unguided is not None:
+                self._unguided.remove()
+                self._unguided = None
+            return
+        seg = self._torso_segments(plans_and_energy(plan)[0], x0, y=0.35)
+        self._unguided = self.client.scene.add_line_segments(
+            "/session/unguided", seg.reshape(-1, 2, 3), FAN_STYLE.unguided_rgb, thickness=FAN_STYLE.thin
+        )
+
+    def legend(self, plan: Plan, unguided: bool) -> str:
+        return legend(plans_and_energy(plan)[1], unguided, what="torso paths")
 
     def draw_state(self, terminated: bool) -> None:
         if self.session.env_step % 2 == 0 or terminated:

@@ -21,11 +21,24 @@ from dog_core.shapes import Circle
 from dog_core.worlds.maze.env import PARTICLE_RADIUS, PointMazeEnv
 from dog_core.worlds.maze.episodes import MazeEpisodes
 from playground import goal_rows as gr
+from playground.plan_fan import (
+    FAN_STYLE,
+    best_plans,
+    endpoint_density,
+    fan_colors,
+    legend,
+    plans_and_energy,
+    segment_colors,
+)
 from playground.rollout_controls import SECONDS_X
 from playground.views.maze_goal import MazeGoalPanel
-from playground.views.meshes import WALL_RGB, floor_mesh, geoms_mesh
+from playground.views.meshes import FLOOR_RGB, OBSTACLE_RGB, WALL_RGB, floor_mesh, geoms_mesh
 
 PLAN_Z = 0.02
+SELECTED_RGB = (255, 150, 40)
+"""The selected obstacle (Delete removes it) is drawn orange, the others red."""
+DENSITY_Z = 0.008
+"""The endpoint density lies just above the floor, under the plan lines."""
 FAN_EVERY = 4
 """The plan fan draws each plan through every 4th step (and its last): 64 plans x 16 segments
 instead of 64 x 63. A software-rendered page (chromium without a GPU) spends ~0.04 ms per drawn
@@ -119,7 +132,6 @@ class MazeView(MazeGoalPanel):
     # -- drawing -------------------------------------------------------------------------------
     def build_run_controls(self) -> None:
         gui = self.client.gui
-        self.legend = gui.add_markdown("")
         self.speed_plot = gui.add_uplot(
             data=(np.zeros(1), np.zeros(1)),
             series=(viser.uplot.Series(label="t (s)"), viser.uplot.Series(label="speed (m/s)", stroke="teal")),
@@ -150,19 +162,20 @@ class MazeView(MazeGoalPanel):
         opacity = 0.9 if self.solid.value else 0.35
         for k, shape in enumerate(shapes):
             name = f"/session/obstacles/{k}"
+            rgb = SELECTED_RGB if k == self.selected else OBSTACLE_RGB
             if isinstance(shape, Circle):
                 self._nodes[name] = sc.add_cylinder(
                     name,
                     radius=shape.r,
                     height=0.4,
-                    color=(204, 51, 51),
+                    color=rgb,
                     opacity=opacity,
                     position=(shape.cx, shape.cy, 0.0),
                 )
             else:
                 self._nodes[name] = sc.add_box(
                     name,
-                    color=(204, 51, 51),
+                    color=rgb,
                     dimensions=(shape.x1 - shape.x0, shape.y1 - shape.y0, 0.4),
                     opacity=opacity,
                     position=((shape.x0 + shape.x1) / 2, (shape.y0 + shape.y1) / 2, 0.0),
@@ -216,31 +229,58 @@ class MazeView(MazeGoalPanel):
             handle.remove()
 
     def draw_plan(self, plan: Plan, anchor=None) -> str:
-        plans, energy = plan.plans[0], plan.energy[0]
-        n = plans.shape[0]
+        """The fan faded by rank, the best plans again thicker, the chosen one thickest, and where
+        the plans end as a soft density on the floor (playground/plan_fan.py)."""
+        plans, energy = plans_and_energy(plan)
         xy = plans[:, :, :2]
         seg = plan_fan_segments(xy)
-        colors = np.repeat(energy_colors(energy)[:, None, None, :], seg.shape[1], axis=1).repeat(2, axis=2)
+        colors = fan_colors(energy, FLOOR_RGB)
         sc = self.client.scene
-        points, cols = seg.reshape(-1, 2, 3), colors.reshape(-1, 2, 3)
+        points, cols = seg.reshape(-1, 2, 3), segment_colors(colors, seg.shape[1])
         if self.plan_lines is None:
-            self.plan_lines = sc.add_line_segments("/session/plans", points, cols, thickness=0.015)
+            self.plan_lines = sc.add_line_segments("/session/plans", points, cols, thickness=FAN_STYLE.thin)
         else:
             self.plan_lines.points, self.plan_lines.colors = points, cols
-        best = plan_fan_segments(xy[plan.chosen[0]][None], every=1)[0]
+        best = best_plans(energy)
+        lift = np.array([0, 0, 0.003], np.float32)
         sc.add_line_segments(
-            "/session/chosen", best + np.array([0, 0, 0.005], np.float32), (255, 255, 255), thickness=0.04
+            "/session/plans_best",
+            seg[best].reshape(-1, 2, 3) + lift,
+            segment_colors(energy_colors(energy)[best], seg.shape[1]),
+            thickness=FAN_STYLE.thick,
         )
-        ends = np.concatenate([xy[:, -1], np.full((n, 1), PLAN_Z)], axis=1).astype(np.float32)
-        sc.add_point_cloud("/session/ends", ends, (240, 60, 60), point_size=0.06, point_shape="circle")
-        finite = energy[np.isfinite(energy)]
-        self.legend.content = (
-            f"plans coloured by energy: **yellow** {finite.min():.3g} (low) ... **purple** {finite.max():.3g} (high); "
-            f"white = chosen"
-            if len(finite)
-            else "no finite energy"
+        chosen = plan_fan_segments(xy[plan.chosen[0]][None], every=1)[0]
+        sc.add_line_segments("/session/chosen", chosen + 2 * lift, (255, 255, 255), thickness=FAN_STYLE.chosen)
+        self._draw_density(xy[:, -1])
+        return f"plan: {plan.seconds * 1000:.0f} ms, {len(plans)} samples"
+
+    def _draw_density(self, ends: np.ndarray) -> None:
+        bounds = self.layout.bounds
+        x0, y0, x1, y1 = bounds
+        self.client.scene.add_image(
+            "/session/ends",
+            endpoint_density(ends, bounds),
+            render_width=x1 - x0,
+            render_height=y1 - y0,
+            format="png",
+            cast_shadow=False,
+            receive_shadow=False,
+            position=((x0 + x1) / 2, (y0 + y1) / 2, DENSITY_Z),
         )
-        return f"plan: {plan.seconds * 1000:.0f} ms, {n} samples"
+
+    def draw_unguided(self, plan: Plan | None, anchor=None) -> None:
+        """The unguided fan from the same noise, in grey under the guided one (None: remove it)."""
+        if plan is None:
+            self._remove("/session/unguided")
+            return
+        seg = plan_fan_segments(plan.plans[0][:, :, :2])
+        seg[..., 2] -= 0.005
+        self._nodes["/session/unguided"] = self.client.scene.add_line_segments(
+            "/session/unguided", seg.reshape(-1, 2, 3), FAN_STYLE.unguided_rgb, thickness=FAN_STYLE.thin
+        )
+
+    def legend(self, plan: Plan, unguided: bool) -> str:
+        return legend(plans_and_energy(plan)[1], unguided)
 
     def draw_state(self, terminated: bool) -> None:
         """The agent where it is; its trail every 3rd step."""

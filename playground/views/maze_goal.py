@@ -23,6 +23,17 @@ START_PRESET = "to-destination"
 """The preset the page opens on (every maze layout has one: its farthest free cell, or (5, 5))."""
 
 
+def card_names(rows: list[gr.TermRow]) -> list[str]:
+    """Each row's card title: its kind, numbered where a kind repeats ("avoid 1", "avoid 2")."""
+    kinds = [r.kind for r in rows]
+    seen: dict[str, int] = {}
+    names = []
+    for kind in kinds:
+        seen[kind] = seen.get(kind, 0) + 1
+        names.append(f"{kind} {seen[kind]}" if kinds.count(kind) > 1 else kind)
+    return names
+
+
 class MazeGoalPanel:
     """The term rows and the controls that edit them (a base of `MazeView`, which sets `session`,
     `client`, `world`, `layout`, `dims` and `lock` before calling `__init__`)."""
@@ -41,6 +52,9 @@ class MazeGoalPanel:
         self._term_handles: list = []
         self._param_handles: list = []  # one text box per row: the term's parameters, editable
         self._remove_buttons: list = []
+        self._cards: list = []
+        self.selected: int | None = None
+        """Which obstacle (index among the enabled avoid rows) Delete removes: the one drawn or dragged last."""
 
     # -- the goal ------------------------------------------------------------------------------
     def goal(self) -> Goal:
@@ -55,16 +69,32 @@ class MazeGoalPanel:
     def build_goal_controls(self) -> None:
         gui = self.client.gui
         with gui.add_folder("Goal"):
-            self.preset = gui.add_dropdown("Preset", ["(custom)", *self.presets], initial_value=START_PRESET)
-            self.spec_text = gui.add_text("Spec", initial_value=gr.spec_of(self.rows, self.dims))
+            self.preset = gui.add_dropdown(
+                "Preset",
+                ["(custom)", *self.presets],
+                initial_value=START_PRESET,
+                hint="the goal of one of the paper's scenarios",
+            )
+            self.spec_text = gui.add_text(
+                "Spec",
+                initial_value=gr.spec_of(self.rows, self.dims),
+                hint="the whole goal in the goal language (docs/goals.md); Enter applies",
+            )
             self.terms_folder = gui.add_folder("Terms")
         with gui.add_folder("Draw"):
-            self.mode = gui.add_dropdown("Click sets", ["target", "circle", "box", "waypoint"], initial_value="target")
-            self.radius = gui.add_slider("Circle radius", 0.1, 1.5, 0.05, 0.5)
-            self.solid = gui.add_checkbox("Solid obstacles", True)
+            self.mode = gui.add_dropdown(
+                "Click sets",
+                ["target", "circle", "box", "waypoint"],
+                initial_value="target",
+                hint="what a click on the floor adds (box: two clicks, or shift + drag)",
+            )
+            self.radius = gui.add_slider("Circle radius", 0.1, 1.5, 0.05, 0.5, hint="radius of the next circle (m)")
+            self.solid = gui.add_checkbox(
+                "Solid obstacles", True, hint="obstacles block the robot in the physics, not only in the goal"
+            )
             self.drag = gui.add_checkbox("Drag handles", True, hint="drag the target and obstacles in the 3D view")
-            clear = gui.add_button("Clear obstacles")
-            clear_path = gui.add_button("Clear waypoints")
+            clear = gui.add_button("Clear obstacles", hint="remove every obstacle")
+            clear_path = gui.add_button("Clear waypoints", hint="remove the waypoint path")
         self._rebuild_term_rows()
         self.preset.on_update(lambda _: self._apply_preset())
         self.spec_text.on_update(lambda _: self._apply_spec_text())
@@ -79,25 +109,53 @@ class MazeGoalPanel:
         pass
 
     def _rebuild_term_rows(self) -> None:
-        for h in self._term_handles + self._param_handles + self._remove_buttons:
+        """One compact card per term: a folder named by the term, holding its weight slider (the
+        term's declared bounds), its parameter box, an on/off checkbox and a remove button."""
+        for h in self._cards:
             h.remove()
-        self._term_handles, self._param_handles, self._remove_buttons = [], [], []
+        self._cards, self._term_handles, self._param_handles, self._remove_buttons = [], [], [], []
         gui = self.client.gui
+        names = card_names(self.rows)
         with self.terms_folder:
-            for k, row in enumerate(self.rows):
+            for k, (row, name) in enumerate(zip(self.rows, names)):
                 term = parse_term(row.spec, self.dims)
                 lo, hi = term.weight_bounds
-                enabled = gui.add_checkbox(row.spec[:40], row.enabled)
-                weight = gui.add_slider(f"w {k}: {row.kind}", lo, hi, (hi - lo) / 100, min(max(row.weight, lo), hi))
+                with gui.add_folder(name) as card:
+                    weight = gui.add_slider(
+                        "weight",
+                        lo,
+                        hi,
+                        (hi - lo) / 100,
+                        min(max(row.weight, lo), hi),
+                        hint=f"this term's weight in the goal's energy ({lo:g} to {hi:g})",
+                    )
+                    params = gui.add_text(
+                        "params",
+                        initial_value=gr.params_of(row),
+                        hint=f"{row.kind}'s parameters in the goal language (docs/goals.md); Enter applies",
+                    )
+                    enabled = gui.add_checkbox("on", row.enabled, hint="include this term in the goal")
+                    remove = gui.add_button("remove", icon=viser.Icon.TRASH, color="gray", hint=f"delete {name}")
                 enabled.on_update(lambda ev, k=k: self._set_row(k, enabled=ev.target.value))
                 weight.on_update(lambda ev, k=k: self._set_row(k, weight=float(ev.target.value)))
-                params = gui.add_text(f"params {k}: {row.kind}", initial_value=gr.params_of(row))
                 params.on_update(lambda ev, k=k: self._set_params(k, ev.target.value))
-                remove = gui.add_button(f"remove {k}: {row.kind}", color="gray")
                 remove.on_click(lambda _, k=k: self.remove_row(k))
+                self._cards.append(card)
                 self._term_handles += [enabled, weight]
                 self._param_handles.append(params)
                 self._remove_buttons.append(remove)
+
+    def remove_selected(self) -> None:
+        """Delete (the key): remove the selected obstacle, the one drawn or dragged last."""
+        with self.lock:
+            k, n = self.selected, len(gr.obstacles_of(self.rows, self.dims))
+        if k is None or k >= n:
+            self.client.add_notification(
+                "Nothing selected", "draw or drag an obstacle first; Delete removes it.", auto_close_seconds=3.0
+            )
+            return
+        self.selected = None
+        self._edit_rows(lambda rows: gr.without_obstacle(rows, k))
 
     # -- editing the rows ----------------------------------------------------------------------
     def remove_row(self, k: int) -> None:
@@ -139,15 +197,16 @@ class MazeGoalPanel:
             def shape(rows):
                 return [(r.kind, r.weight, r.enabled) for r in rows]
 
-            before = shape(self.rows)
+            before, n_obstacles = shape(self.rows), len(gr.obstacles_of(self.rows, self.dims))
             self.rows = edit(self.rows)
+            if len(gr.obstacles_of(self.rows, self.dims)) < n_obstacles:
+                self.selected = None  # an obstacle went: the indices after it moved
             same_rows = shape(self.rows) == before and len(self._term_handles) == 2 * len(self.rows)
         self.preset.value = "(custom)"
         if rebuild and not same_rows:
             self._rebuild_term_rows()
         elif rebuild:
-            for row, enabled, params in zip(self.rows, self._term_handles[::2], self._param_handles):
-                enabled.label = row.spec[:40]
+            for row, params in zip(self.rows, self._param_handles):
                 if params.value != gr.params_of(row):
                     params.value = gr.params_of(row)
         self._sync_spec_text()
@@ -246,6 +305,8 @@ class MazeGoalPanel:
                 "Not added", f"{shape.to_spec()} would cover the agent.", auto_close_seconds=4.0, color="red"
             )
             return
+        with self.lock:
+            self.selected = len(gr.obstacles_of(self.rows, self.dims))
         self._edit_rows(lambda rows: gr.with_obstacle(rows, shape, self.world.obstacle_avoid))
 
     def _on_drag(self, key: str, handle) -> None:
@@ -254,15 +315,16 @@ class MazeGoalPanel:
         x, y = float(handle.position[0]), float(handle.position[1])
         if key == "target":
             if not self.layout.is_free_point(x, y):
-                self.session.status.content = "the target cannot go there (not on the free floor)"
+                self.session.status.say(note="the target cannot go there (not on the free floor)")
                 return
             self._edit_rows(lambda rows: gr.with_target(rows, x, y), rebuild=False)
             return
         k = int(key.removeprefix("obstacle"))
+        self.selected = k
         with self.lock:
             moved = gr.with_obstacle_moved(self.rows, k, x, y)
             shape = gr.obstacles_of(moved, self.dims)[k]
         if self.solid.value and self.covers_agent(shape):
-            self.session.status.content = f"{shape.to_spec()} would cover the agent"
+            self.session.status.say(note=f"{shape.to_spec()} would cover the agent")
             return
         self._edit_rows(lambda _: moved, rebuild=False)
