@@ -73,3 +73,15 @@ def test_page_render_tiny_times_the_redraw_of_each_scene(tmp_path):
     for r in rows:
         assert r["updates"] >= 2 and 0 < r["p50_ms"] < 5000, r
     assert "| the playground: no shadows, thinned fan |" in proc.stdout
+
+
+def test_endpoint_share_tiny_reads_the_fan_off_the_wire_before_and_after_clicks(tmp_path):
+    out = tmp_path / "share.json"
+    proc = _run_tiny("endpoint_share.py", out)
+    result = json.loads(out.read_text())
+    assert len(result["rows"]) == 3 and "| **mean** |" in proc.stdout
+    for r in result["rows"]:
+        assert r["plans"] > 1 and all(0.0 <= r[k] <= 1.0 for k in ("before", "after", "unguided"))
+    # A click bends the fan: measured 45% of the endpoints within 1 m after, 4% before, 13% unguided.
+    mean = result["mean"]
+    assert mean["after"] > max(mean["before"], mean["unguided"]) + 0.1, mean

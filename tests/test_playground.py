@@ -116,6 +116,22 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         number.press("Enter")
         assert wait_for(lambda: session.samples.value == 16, 20), "the slider change never reached the server"
         assert wait_for(lambda: session.last_plan.plans.shape[1] == 16, 60), "no re-plan with the new sample count"
+        # The keys, pressed in the real page (outside any input): ? opens the help, space runs and
+        # pauses, s steps, r resets.
+        page.evaluate("document.activeElement && document.activeElement.blur()")
+        page.keyboard.press("?")
+        page.get_by_text("space: run / pause the robot").wait_for(timeout=20_000)
+        page.get_by_role("button", name="Close").click()
+        page.keyboard.press("Space")
+        assert wait_for(lambda: session.running, 20), "space did not run the robot"
+        page.keyboard.press("Space")
+        assert wait_for(lambda: not session.running, 20), "space did not pause the robot"
+        page.keyboard.press("r")
+        assert wait_for(lambda: session.env_step == 0, 20), "r did not reset"
+        page.keyboard.press("s")
+        assert wait_for(lambda: session.env_step == 1, 20), "s did not step"
+        page.keyboard.press("r")
+        assert wait_for(lambda: session.env_step == 0, 20) and session.worker.wait_idle(120)
         before = gr.target_of(view.rows, view.dims)
         canvas = page.locator("canvas").first
         box = canvas.bounding_box()
@@ -230,7 +246,10 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         toggled = sorted(app.shared.recordings_dir.glob("session_*.rrd"))
         assert len(toggled) == 1
         rows, _, _ = read_rrd(toggled[0])
-        assert rows["/world/episode_001/agent"] == steps + 1  # its start state, then every step
+        (episode,) = [
+            k for k in rows if k.startswith("/world/episode_") and k.endswith("/agent")
+        ]  # (numbered by resets)
+        assert rows[episode] == steps + 1  # its start state, then every step
         # A second tab is its own session.
         page2 = browser.new_page()
         page2.goto(app.url)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from viser_client import ViserTestClient, free_port
+from viser_client import CONTROL_TYPES, ViserTestClient, free_port
 
 from dog_core.errors import DogError
 from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS
@@ -57,6 +57,20 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
         ghosts = client.line_segments("/session/ghosts")[-1]
         assert ghosts.shape[0] % 4 == 0 and ghosts.shape[0] >= 4 * 4  # 4 capsules per ghost pose, several poses
         assert client.position("/hopper/torso_geom") is not None
+        # The torso paths read like the maze's fan: the best few thicker, the chosen one thickest;
+        # every control has a tooltip; the grey unguided paths come only when asked.
+        widths = [
+            client.latest(k)["props"]["thickness"] for k in ("/session/plans", "/session/plans_best", "/session/chosen")
+        ]
+        assert widths == sorted(widths) and len(set(widths)) == 3
+        controls = [m for m in client.gui_elements().values() if m["type"] in CONTROL_TYPES]
+        assert controls and [m["props"]["label"] for m in controls if not m["props"].get("hint")] == []
+        assert client.latest("/session/unguided") is None
+        client.set_gui("Unguided overlay", True)
+        assert client.wait(lambda: client.latest("/session/unguided") is not None, 60)
+        assert "grey" in client.markdown_starting("**colour = energy**")
+        client.set_gui("Unguided overlay", False)
+        assert client.wait(lambda: client.latest("/session/unguided") is None, 20)
         # the page opens on faster, with the world's default sampler and agent like every goal
         world = app.shared.world
         defaults, agent = session.view.sampler_defaults(), world.agent_defaults()

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 from PIL import Image
-from viser_client import ViserTestClient, free_port
+from viser_client import CONTROL_TYPES, ViserTestClient, free_port
 
 from dog_core.recording import energy_colors
 from dog_core.worlds.maze.scenarios import SCENARIOS
@@ -24,15 +24,6 @@ from playground.keys import KEYS
 from playground.plan_fan import FAN_STYLE
 from playground.views.maze import plan_fan_segments
 from playground.views.meshes import FLOOR_RGB
-
-CONTROL_TYPES = {
-    "GuiSliderMessage",
-    "GuiButtonMessage",
-    "GuiCheckboxMessage",
-    "GuiDropdownMessage",
-    "GuiTextMessage",
-    "GuiNumberMessage",
-}
 
 
 @pytest.fixture(scope="module")

@@ -22,6 +22,16 @@ import zstandard
 from viser import _messages as vm
 from websockets.sync.client import connect
 
+CONTROL_TYPES = {
+    "GuiSliderMessage",
+    "GuiButtonMessage",
+    "GuiCheckboxMessage",
+    "GuiDropdownMessage",
+    "GuiTextMessage",
+    "GuiNumberMessage",
+}
+"""The GUI elements a user operates (each should carry a tooltip)."""
+
 
 def free_port() -> int:
     """A TCP port free on 127.0.0.1 now, for a test server."""
