@@ -168,3 +168,22 @@ def test_waypoint_velocities_follow_the_plans_path(planner):
     np.testing.assert_allclose(with_path_velocities(consistent, pairs, step_s, 0.7), consistent, atol=1e-5)
     with pytest.raises(DogError, match="path_velocity"):
         AgentConfig(path_velocity=1.5)
+
+
+def test_a_trace_records_each_reverse_step_and_changes_nothing(planner):
+    """The playground's denoising scrubber reads `trace`: the noise first, then x_t after every
+    reverse step, the last being exactly the plans returned; without a list nothing is recorded
+    and the plans are the same."""
+    goal = parse_goal("reach:x=5,y=5", planner.state_dims)
+    settings = SamplerSettings(samples=4, method="ddim", steps=5, scale=0.2)
+    trace: list[np.ndarray] = []
+    traced = sample_plans(planner, goal, CENTRE, settings, seed=3, trace=trace)
+    plain = sample_plans(planner, goal, CENTRE, settings, seed=3)
+    assert len(trace) == 5 + 1 and all(t.shape == traced.plans.shape for t in trace)
+    np.testing.assert_array_equal(trace[-1], traced.plans)
+    np.testing.assert_array_equal(plain.plans, traced.plans)  # off (None): the same plans
+    spread = [float(np.linalg.norm(t[0, :, -1, :2] - traced.plans[0, :, -1, :2], axis=-1).mean()) for t in trace]
+    assert spread[0] > 0.3 and spread[-1] == 0.0  # from noise to the plans
+    warm: list[np.ndarray] = []
+    sample_plans(planner, goal, CENTRE, settings, seed=3, init=traced.plans, trace=warm)
+    assert 1 < len(warm) < len(trace)  # a warm start runs (and records) only the steps below its level

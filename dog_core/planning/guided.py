@@ -135,13 +135,16 @@ def sample_plans(
     seed: int | None = 0,
     history: torch.Tensor | None = None,
     init: np.ndarray | None = None,
+    trace: list[np.ndarray] | None = None,
 ) -> Plan:
     """Guided plans from each start state in `starts` [E, D] (or [D]), `settings.samples` each.
 
     `history` is the executed path so far, [T, D] shared or [E, T, D] per start, for goals
     that need it (path length). `init` [E, N, H, D] (physical; e.g. the last plans shifted by the
     time that passed) warm-starts sampling: they are noised to `settings.warm_fraction` of the
-    schedule and only the reverse steps below that run.
+    schedule and only the reverse steps below that run. `trace`, if a list, gets x_t after each
+    reverse step (physical, [E, N, H, D], from the starting noise to the returned plans), so that a
+    viewer can show the denoising; None (the default) records nothing.
     """
     t0 = time.perf_counter()
     s = np.atleast_2d(np.asarray(starts, dtype=np.float32))
@@ -203,6 +206,14 @@ def sample_plans(
         t = schedule[0]
         x = diffusion.sqrt_abar[t] * x0_init.clamp(-1.0, 1.0) + diffusion.sqrt_1m_abar[t] * x
     x[:, 0] = cond
+
+    def physical(x: torch.Tensor) -> torch.Tensor:
+        phys = norm.unnormalize(x.clamp(-1.0, 1.0) if diffusion.config.clip_denoised else x)
+        phys[:, 0] = torch.from_numpy(s).repeat_interleave(n, dim=0)
+        return phys
+
+    if trace is not None:
+        trace.append(physical(x).reshape(n_starts, n, planner.horizon, planner.state_dim).numpy())
     for k, t in enumerate(schedule):
         guided = bool(guide) and k >= guided_from
         step = settings.scale * _step_factor(settings, float(diffusion.sqrt_1m_abar[t]), first_std)
@@ -221,9 +232,10 @@ def sample_plans(
         if grad is not None:
             x = x - step * grad
         x[:, 0] = cond
+        if trace is not None:
+            trace.append(physical(x).reshape(n_starts, n, planner.horizon, planner.state_dim).numpy())
 
-    phys = norm.unnormalize(x.clamp(-1.0, 1.0) if diffusion.config.clip_denoised else x)
-    phys[:, 0] = torch.from_numpy(s).repeat_interleave(n, dim=0)
+    phys = physical(x)
     with torch.no_grad():
         terms = goal.term_energies(phys, history) if goal.terms else {}
         total = goal.energy(phys, history)
