@@ -51,6 +51,9 @@ class Evaluate(SceneFlags, SamplerFlags, AgentFlags):
     """run a generated held-out suite instead of the scenarios: --cases per family, drawn from --seed"""
     cases: int = 20
     """with --suite: cases per family"""
+    protocol: Literal["d4rl", "d4rl-multi"] | None = None
+    """D4RL's maze2d protocol (U-Maze, Medium, Large): the layout's goal cell (d4rl) or a random one
+    per episode (d4rl-multi), D4RL's starts and episode lengths, its normalised sparse return"""
     families: str = "reach,obstacles,partial,heading,mix"
     """with --suite: a comma list of the families to draw"""
     checkpoint: str | None = None
@@ -69,8 +72,12 @@ def run(args: Evaluate) -> int:
 
     world = get_world(args.scene)
     scene = world.scene
+    if args.suite is not None and args.protocol is not None:
+        raise DogError("--suite and --protocol exclude each other")
     if args.suite is not None:
         return run_suite_command(args, world)
+    if args.protocol is not None:
+        return run_protocol_command(args, world)
     if args.goal is not None or args.obstacle:
         scenarios = [Scenario("custom", args.goal or "", tuple(args.obstacle), description="a custom goal")]
     else:
@@ -153,6 +160,61 @@ def run(args: Evaluate) -> int:
             world.plot([r for r in results if r.method == methods[0]], args.plot)
     except OSError as e:
         raise DogError(f"cannot write results: {e}") from None
+    return 0
+
+
+def run_protocol_command(args: Evaluate, world) -> int:
+    """`evaluate --protocol d4rl|d4rl-multi`: D4RL's maze2d protocol with the world's default settings."""
+    from dog_core.evaluation.evaluate import latency_metrics
+
+    protocol = getattr(world, "run_d4rl_protocol", None)
+    if protocol is None:
+        raise DogError(f"--protocol {args.protocol}: scene {world.scene.name!r} is not a D4RL maze2d layout")
+    given = [
+        flag
+        for flag, v in (
+            ("--goal", args.goal),
+            ("--obstacle", args.obstacle),
+            ("--start", args.start),
+            ("--method", args.method),
+            ("--go-on", args.go_on),
+            ("--record", args.record),
+            ("--plot", args.plot),
+            ("--trajectories", args.trajectories),
+        )
+        if v
+    ]
+    if args.scenario != "all":
+        given.append("--scenario")
+    if given:
+        raise DogError(f"{', '.join(given)}: not for --protocol, which fixes its own starts, goal and episode length")
+    settings = args.sampler(world.sampler_defaults())
+    if args.scale is not None:
+        settings = replace(settings, scale=args.scale)
+    config, _ = args.agent(world.agent_defaults(), world.scene.state_dims)
+    directory, planner, executor = load_models(args.checkpoint, world.scene)
+    multi = args.protocol == "d4rl-multi"
+    t0 = time.perf_counter()
+    result = protocol(planner, executor, args.episodes, settings, config, args.seed, multi)
+    seconds = time.perf_counter() - t0
+    layout = world.scene.name.removeprefix("maze2d-")
+    m = result.summary(layout, multi) | {
+        "scene": world.scene.name,
+        "checkpoint": str(directory),
+        "seed": args.seed,
+        "settings": settings.__dict__,
+        "agent": config.__dict__,
+        "seconds": seconds,
+    }
+    m.update(latency_metrics(result.rollout))
+    pub = m["diffuser_published"]
+    print(
+        f"{world.scene.name} {args.protocol}: normalised score {m['score_mean']:.1f} +- {m['score_stderr']:.1f} "
+        f"(return {m['return_mean']:.1f} over {world.scene.max_episode_steps} steps, {m['episodes']} episodes, "
+        f"reached {100 * m['reached_rate']:.0f}%); Diffuser published {pub[0]:.1f} +- {pub[1]:.1f}; "
+        f"replan p50 {m['plan_latency_ms_p50']:.0f} ms; {seconds:.0f} s"
+    )
+    write_json(args.json, m)
     return 0
 
 

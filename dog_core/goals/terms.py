@@ -89,7 +89,9 @@ class GoalTerm(ABC):
 
 @dataclass
 class Reach(GoalTerm):
-    """Squared distance of the named dims to their targets: at the plan's end, or its closest step."""
+    """Squared distance of the named dims to their targets: at the plan's end (`at=end`), its
+    closest step (`at=any`: pass through it), or averaged over every step (`at=mean`: get there
+    soon and stay, as D4RL's maze2d return, one point per step within 0.5, asks)."""
 
     kind: ClassVar[str] = "reach"
     terminal: ClassVar[bool] = True
@@ -103,8 +105,8 @@ class Reach(GoalTerm):
         super().__post_init__()
         if not self.targets:
             raise DogError(f"{self.kind} needs at least one dim=value, e.g. {self.kind}:x=4,y=4")
-        if self.at not in ("end", "any"):
-            raise DogError(f"{self.kind}: at must be 'end' or 'any', got {self.at!r}")
+        if self.at not in ("end", "any", "mean"):
+            raise DogError(f"{self.kind}: at must be 'end', 'any' or 'mean', got {self.at!r}")
         if self.tol is not None and not (self.tol > 0 and math.isfinite(self.tol)):
             raise DogError(f"{self.kind}: tol must be a positive distance, got {self.tol:g}")
         self._idx = [_index(self.dims, d) for d in self.targets]
@@ -112,6 +114,8 @@ class Reach(GoalTerm):
 
     def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
         sq = ((traj[..., self._idx] - self._val.to(traj.dtype)) ** 2).sum(-1)  # [B, H]
+        if self.at == "mean":
+            return sq.mean(dim=1)
         return sq[:, -1] if self.at == "end" else sq.min(dim=1).values
 
     def params_spec(self) -> str:

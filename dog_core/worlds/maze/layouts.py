@@ -71,6 +71,8 @@ class MazeLayout:
 
     name: str
     walls: np.ndarray = field(repr=False)
+    goal_cells: tuple[tuple[int, int], ...] = ()
+    """The cells marked `G` (D4RL's fixed evaluation goal), in row-major order."""
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -150,7 +152,8 @@ def parse_layout(text: str, name: str = "custom") -> MazeLayout:
     border = np.concatenate([walls[0], walls[-1], walls[:, 0], walls[:, -1]])
     if not border.all():
         raise DogError(f"malformed layout {name!r}: its border must be all walls ('#')")
-    layout = MazeLayout(name=name, walls=walls)
+    goals = tuple((i, j) for i, row in enumerate(rows) for j, c in enumerate(row) if c == "G")
+    layout = MazeLayout(name=name, walls=walls, goal_cells=goals)
     free = layout.free_cells
     if not free:
         raise DogError(f"malformed layout {name!r}: it has no free cell")

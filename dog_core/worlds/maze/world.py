@@ -24,6 +24,12 @@ from dog_core.worlds.maze.scenarios import PAPER_START, SCENARIOS, layout_scenar
 
 HOPPER_ONLY = ("level", "policy", "policy_out", "ars_iterations", "workers")
 
+PLAN_SHAPES: dict[str, tuple[int, int]] = {"open": (64, 2), "umaze": (64, 2), "medium": (64, 4), "large": (96, 4)}
+"""Per layout, (H, k): states per plan and env steps per plan step, so a plan reaches across the
+maze (Diffuser plans 128 / 256 / 384 env steps on U-Maze / Medium / Large). A stride of 4 halves
+the network's cost against H = 128 at stride 2; the executor's T_a is the stride, so the next plan
+state is always in the range it was trained on."""
+
 
 class MazeWorld:
     """A maze layout: the point mass, its walls, the D4RL-style data and the paper's nine scenarios."""
@@ -42,6 +48,9 @@ class MazeWorld:
             max_episode_steps=MAZE_EPISODE_STEPS[layout],
             default_dataset_id=f"dog/maze2d-{layout}-v0",
             fast_checkpoint="maze2d-open-fast" if layout == "open" else None,
+            plan_horizon=PLAN_SHAPES[layout][0],
+            plan_stride=PLAN_SHAPES[layout][1],
+            executor_max_delta=PLAN_SHAPES[layout][1],
         )
         self.draw = DrawSpec(floor_dims=("x", "y"), view="maze")
         free = self.layout.free_cells
@@ -149,6 +158,14 @@ class MazeWorld:
         from dog_core.worlds.maze.metrics import plot_suite_failures
 
         plot_suite_failures(result, self.layout, path)
+
+    def run_d4rl_protocol(self, planner, executor, n: int, settings, agent_config, seed: int, multi: bool):
+        """D4RL's maze2d protocol on this layout (`dog_core/worlds/maze/d4rl.py`)."""
+        from dog_core.worlds.maze.d4rl import run_protocol
+
+        return run_protocol(
+            self.layout, self.scene.max_episode_steps, planner, executor, n, settings, agent_config, seed, multi
+        )
 
     def pd_controller(self) -> PDController:
         return PDController()

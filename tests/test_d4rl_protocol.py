@@ -1,0 +1,90 @@
+"""D4RL's maze2d protocol: its starts and goals, its sparse return and normalisation, the command's
+refusals, and that DOG, steered only by a reach term, scores above its own unguided planner."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dog_core.errors import DogError
+from dog_core.worlds.maze.d4rl import REFERENCE_RETURNS, draw_episodes, normalised, sparse_returns
+from dog_core.worlds.maze.env import RESET_POS_NOISE
+from dog_core.worlds.registry import get_world
+
+UMAZE = get_world("maze2d-umaze")
+
+
+def test_the_goal_is_the_layouts_g_cell_and_starts_are_drawn_as_d4rl_resets():
+    for name, goal in (("maze2d-umaze", (1, 1)), ("maze2d-medium", (6, 6)), ("maze2d-large", (7, 9))):
+        assert get_world(name).layout.goal_cells == (goal,)
+    single = draw_episodes(UMAZE.layout, 40, seed=3, multi=False)
+    assert (single.targets == np.array([1.0, 1.0])).all()
+    assert np.array_equal(single.starts, draw_episodes(UMAZE.layout, 40, seed=3, multi=False).starts)
+    cells = {tuple(np.rint(s[:2]).astype(int)) for s in single.starts}
+    assert cells <= set(UMAZE.layout.free_cells) and len(cells) >= 5, "starts cover the maze's free cells"
+    assert np.abs(single.starts[:, :2] - np.rint(single.starts[:, :2])).max() <= RESET_POS_NOISE
+    assert np.abs(single.starts[:, 2:]).max() > 0, "D4RL's reset adds velocity noise"
+    multi = draw_episodes(UMAZE.layout, 40, seed=3, multi=True)
+    targets = {tuple(np.rint(t).astype(int)) for t in multi.targets}
+    assert targets <= set(UMAZE.layout.free_cells) and len(targets) >= 4
+    assert np.abs(multi.targets - np.rint(multi.targets)).max() <= RESET_POS_NOISE
+    with pytest.raises(DogError, match="no goal cell"):
+        draw_episodes(get_world("maze2d-open").layout, 2, seed=0, multi=False)
+
+
+def test_the_sparse_return_counts_steps_within_half_a_metre_and_normalises_with_d4rls_references():
+    states = np.full((2, 6, 4), np.nan)
+    states[0, :, :2] = [[0, 0], [1, 1], [1.3, 1], [1.6, 1], [1, 1.49], [5, 5]]  # step 0 never counts
+    states[1, :3, :2] = [[1, 1], [1, 1], [1, 1]]  # ended early: NaN steps never count
+    r = sparse_returns(states, np.array([[1.0, 1.0], [1.0, 1.0]]), steps=5)
+    assert r.tolist() == [3.0, 2.0]
+    lo, hi = REFERENCE_RETURNS["umaze"]
+    assert normalised(np.array([lo, hi]), "umaze") == pytest.approx([0.0, 100.0])
+
+
+@pytest.mark.parametrize(
+    ("scene", "flags", "needle"),
+    [
+        ("hopper", [], "is not a D4RL maze2d layout"),
+        ("maze2d-open", [], "has no D4RL reference returns"),
+        ("maze2d-umaze", ["--goal", "reach:x=1,y=1"], "--goal: not for --protocol"),
+        ("maze2d-umaze", ["--suite", "random"], "exclude each other"),
+    ],
+)
+def test_the_protocol_refuses_what_it_cannot_run_in_one_line(scene, flags, needle):
+    out = subprocess.run(
+        [sys.executable, "-m", "dog_core", "evaluate", "--scene", scene, "--protocol", "d4rl", *flags],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 2 and needle in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(not (UMAZE.scene.checkpoint_dir / "planner.json").exists(), reason="no shipped U-Maze model")
+def test_guided_by_reach_alone_dog_scores_above_its_unguided_planner(tmp_path):
+    from dog_core.models.executor import load_executor
+    from dog_core.planning.planner import DiffusionPlanner
+
+    d = UMAZE.scene.checkpoint_dir
+    planner, executor = DiffusionPlanner.load(d), load_executor(d)
+    settings = replace(UMAZE.sampler_defaults(), samples=4)
+    config = UMAZE.agent_defaults()
+    guided = UMAZE.run_d4rl_protocol(planner, executor, 8, settings, config, seed=0, multi=False)
+    unguided = UMAZE.run_d4rl_protocol(planner, executor, 8, replace(settings, scale=0.0), config, 0, False)
+    assert guided.rollout.states.shape[1] == UMAZE.scene.max_episode_steps + 1, "no end on arrival"
+    assert guided.scores.mean() > unguided.scores.mean() + 30
+    out = tmp_path / "d4rl.json"
+    subprocess.run(
+        [sys.executable, "-m", "dog_core", "evaluate", "--scene", "maze2d-umaze", "--protocol", "d4rl-multi"]
+        + ["--episodes", "2", "--samples", "4", "--json", str(out)],
+        check=True,
+        capture_output=True,
+    )
+    m = json.loads(out.read_text())
+    assert m["protocol"] == "d4rl-multi" and len(m["per_episode"]["score"]) == 2
+    assert m["diffuser_published"][0] == pytest.approx(128.9)
