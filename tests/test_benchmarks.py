@@ -85,3 +85,15 @@ def test_endpoint_share_tiny_reads_the_fan_off_the_wire_before_and_after_clicks(
     # A click bends the fan: measured 45% of the endpoints within 1 m after, 4% before, 13% unguided.
     mean = result["mean"]
     assert mean["after"] > max(mean["before"], mean["unguided"]) + 0.1, mean
+
+
+def test_move_faraway_tiny_measures_plan_and_executed_speed(tmp_path):
+    out = tmp_path / "mf.json"
+    proc = _run_tiny("move_faraway.py", out)
+    rows = json.loads(out.read_text())["rows"]
+    assert list(rows) == ["unguided (defaults)", "defaults"] and "| defaults |" in proc.stdout
+    unguided, guided = rows["unguided (defaults)"], rows["defaults"]
+    for m in rows.values():
+        assert 0.0 <= m["torn_share"] <= 1.0 and m["path"] > 0
+    # asked to move far, the plans it follows are faster than the unguided ones (3.4 against 4.2 m/s on 20 episodes)
+    assert guided["plan_speed_velocities"] > unguided["plan_speed_velocities"] + 0.3
