@@ -1,4 +1,5 @@
-"""The playground server: loads the scene's model once, serves the static world (its view's), one Session per tab."""
+"""The playground server: one Session per tab, each on a scene its Scene dropdown picks; each scene's
+model is loaded once, on first use, and shared by every tab on that scene."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from dog_core.errors import DogError
 from dog_core.models.executor import load_executor
 from dog_core.planning.planner import TRAIN_HINT, DiffusionPlanner
 from dog_core.recording import RerunRecorder
-from dog_core.worlds.registry import DEFAULT_SCENE, World, get_world
+from dog_core.worlds.registry import DEFAULT_SCENE, World, get_world, worlds
 from playground.session import Session
 
 
@@ -73,9 +74,20 @@ def default_threads() -> int:
     return max(1, (os.cpu_count() or 2) - 1)
 
 
+def shipped_scenes() -> list[str]:
+    """Every scene whose playground model is on disk now (planner and executor), in the registry's
+    order: read at each tab's connect, so a model that finishes training appears without a restart."""
+    out = []
+    for name, world in worlds().items():
+        directory = world.scene.playground_checkpoint_dir
+        if all((directory / f).is_file() for f in ("planner.json", "executor.json")):
+            out.append(name)
+    return out
+
+
 @dataclass
 class Shared:
-    """What every session uses: the world, the planner and executor (loaded once), and recording."""
+    """What every session on one scene uses: the world, the planner and executor (loaded once), and recording."""
 
     world: World
     planner: object
@@ -96,50 +108,118 @@ class Playground:
         from playground.views import view_for
 
         config.check()
+        self.config = config
         world = get_world(config.scene)
-        scene, view = world.scene, view_for(world)
         import torch
 
         torch.set_num_threads(config.threads or default_threads())
-        directory = config.checkpoint or scene.playground_checkpoint_dir
-        hint = TRAIN_HINT.format(scene=scene.name, dataset=scene.default_dataset_id, out=directory)
         self.sessions: dict[int, Session] = {}
         self._stopped = False
-        planner, executor = load_models(directory, hint)
-
-        def make_recorder(path: Path, name: str) -> RerunRecorder:
-            return world.recorder(path, planner.checkpoint_id, name)
-
-        recorder = None
+        self._plan_lock = threading.Lock()  # one model call at a time, whichever scene
+        self._models: dict[str, Shared] = {}
+        self._models_lock = threading.Lock()
+        self.shared = self.shared_for(config.scene)
+        """The launch scene's models (`--scene`), loaded before the server starts."""
         if config.record:
             try:
-                recorder = make_recorder(Path(config.record), f"playground session {time.strftime('%Y-%m-%d %H:%M')}")
+                name = f"playground session {time.strftime('%Y-%m-%d %H:%M')}"
+                self.shared.recorder = self.shared.make_recorder(Path(config.record), name)
                 print(f"recording the session to {config.record}")
             except DogError as e:
                 print(f"warning: {e}; the playground runs without recording", file=sys.stderr)
-        self.shared = Shared(
-            world=world,
-            planner=planner,
-            executor=executor,
-            plan_lock=threading.Lock(),
-            make_recorder=make_recorder,
-            rollouts_dir=Path(config.rollouts_dir),
-            recordings_dir=Path(config.recordings_dir),
-            recorder=recorder,
-        )
+        view = view_for(world)
         self.server = viser.ViserServer(host=config.host, port=config.port, label=view.label)
         self.server.scene.configure_default_lights(cast_shadow=config.shadows)
-        view.draw_world(self.server, world)
+        view.frame_camera(self.server.initial_camera, world)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
 
+    def shared_for(self, scene: str) -> Shared:
+        """The models of `scene`, loaded on first use and kept (a DogError if it has none).
+        `--checkpoint` applies to the launch scene; `--record` records the launch scene's tabs."""
+        with self._models_lock:
+            if scene in self._models:
+                return self._models[scene]
+            world = get_world(scene)
+            config = self.config
+            own = config.checkpoint if config.checkpoint and scene == config.scene else None
+            directory = own or world.scene.playground_checkpoint_dir
+            hint = TRAIN_HINT.format(scene=scene, dataset=world.scene.default_dataset_id, out=directory)
+            planner, executor = load_models(directory, hint)
+
+            def make_recorder(path: Path, name: str, world=world, planner=planner) -> RerunRecorder:
+                return world.recorder(path, planner.checkpoint_id, name)
+
+            shared = self._models[scene] = Shared(
+                world=world,
+                planner=planner,
+                executor=executor,
+                plan_lock=self._plan_lock,
+                make_recorder=make_recorder,
+                rollouts_dir=Path(config.rollouts_dir),
+                recordings_dir=Path(config.recordings_dir),
+            )
+            return shared
+
+    def scenes(self) -> tuple[str, ...]:
+        """What a tab's Scene dropdown offers: every shipped scene, and the launch one."""
+        names = shipped_scenes()
+        return tuple(names if self.config.scene in names else [self.config.scene, *names])
+
+    def _open(self, client: viser.ClientHandle, shared: Shared) -> Session:
+        """Draw `shared`'s world into this tab and give it a session there."""
+        from playground.views import view_for
+
+        view_for(shared.world).draw_world(client.scene, shared.world)
+        session = Session(client, shared, scenes=self.scenes(), on_switch=self.switch)
+        self.sessions[client.client_id] = session
+        return session
+
     def _connect(self, client: viser.ClientHandle) -> None:
-        self.sessions[client.client_id] = Session(client, self.shared)
+        self._open(client, self.shared)
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         session = self.sessions.pop(client.client_id, None)
         if session is not None:
             session.close()
+
+    def switch(self, session: Session, scene: str) -> None:
+        """Move a tab to another scene: its models (loaded once), its world drawn and framed, the
+        sampler settings the user changed kept where the new panel has them. Anything that goes
+        wrong is one notification, and the tab stays (or goes back) where it was."""
+        from playground.views import view_for
+
+        client, old = session.client, session.shared
+        try:
+            shared = self.shared_for(scene)
+        except Exception as e:  # noqa: BLE001 - a bad switch never kills the server
+            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+            client.add_notification("Scene not switched", f"{scene}: {msg}", auto_close_seconds=8.0, color="red")
+            session.scene_choice.value = session.world.scene.name
+            return
+        kept = session.changed_settings()
+        session.close()
+        if self.sessions.get(client.client_id) is not session:
+            return  # the tab closed meanwhile
+        client.scene.remove_click_callback("all")
+        client.scene.remove_rect_select_callback("all")
+        client.scene.reset()
+        client.gui.reset()
+        try:
+            new = self._open(client, shared)
+        except Exception as e:  # noqa: BLE001 - e.g. a world that cannot build its episodes
+            client.scene.remove_click_callback("all")
+            client.scene.remove_rect_select_callback("all")
+            client.scene.reset()
+            client.gui.reset()
+            new, shared = self._open(client, old), old
+            client.add_notification("Scene not switched", f"{scene}: {e}", auto_close_seconds=8.0, color="red")
+        view_for(shared.world).frame_camera(client.camera, shared.world)
+        applied = new.apply_settings(kept)
+        if applied:
+            client.add_notification(
+                "Scene", f"{shared.world.scene.name}; kept: {', '.join(applied)}", auto_close_seconds=4.0
+            )
 
     @property
     def url(self) -> str:

@@ -4,6 +4,7 @@ world in real time (one env step per env dt of wall time) until paused, reset or
 A session mixes this in and provides `state`, `env_step`, `sim_time`, `recording`, `status`,
 `last_plan` (the plan followed, if any), `settings()`, `refresh()`, `show_error()`,
 `rollout_changed()` (Run began or the rollout ended: the page's buttons and status), and three hooks:
+`_replay_started(plan)` / `_replay_finished(path)` (the page's own copy of the rollout, for replay),
 `_rollout_goal()` (the goal spec and obstacles the recording notes at Run), `_step_rollout()` (one
 env step; a reason to stop, e.g. "fell", or None) and `_reset_world()` (back to the start state).
 """
@@ -31,6 +32,7 @@ class RolloutControls:
         spec, obstacles = self._rollout_goal()
         plan = self.last_plan
         self.recording.start_rollout(self.env_step, self.state, spec, obstacles, plan, self.settings().describe())
+        self._replay_started(plan)
         self._stop_reason = "paused"
         self.running = True
         self._rollout_thread = threading.Thread(target=self._rollout_loop, daemon=True)
@@ -73,6 +75,7 @@ class RolloutControls:
             self.running = False
         finally:
             path = self.recording.end_rollout(self.env_step, self._stop_reason)
+            self._replay_finished(path)
             self.rollout_changed()
             if path is not None:
                 self.status.say(note=f"rollout saved: {path}")

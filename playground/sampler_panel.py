@@ -11,8 +11,30 @@ from dataclasses import replace
 from dog_core.planning.agent import AgentConfig
 from dog_core.planning.guided import SamplerSettings
 
+CARRIED = ("samples", "steps", "scale", "gradient", "grad_norm", "method", "warm")
+"""The controls a scene switch keeps when the user moved them: the sampler's own. The replan
+interval (in env steps, each world's own rate) and the actor (a PD controller where the world
+has one) belong to the world and start at its defaults."""
+
 
 class SamplerPanel:
+    def changed_settings(self) -> dict[str, object]:
+        """The carried controls the user moved away from this world's defaults, by name."""
+        return {n: getattr(self, n).value for n in CARRIED if getattr(self, n).value != self._initial[n]}
+
+    def apply_settings(self, values: dict[str, object]) -> list[str]:
+        """Set the controls in `values` where this panel can hold the value; returns their labels."""
+        applied = []
+        for name, value in values.items():
+            handle = getattr(self, name, None)
+            if handle is None or (hasattr(handle, "options") and value not in handle.options):
+                continue
+            if hasattr(handle, "max") and not handle.min <= value <= handle.max:
+                continue
+            handle.value = value
+            applied.append(handle.label)
+        return applied
+
     def _build_sampler_panel(self) -> None:
         gui, view = self.client.gui, self.view
         d = self.sampler_defaults = view.sampler_defaults()
@@ -61,6 +83,7 @@ class SamplerPanel:
                 "Actor", actors, initial_value="executor", hint="what turns the next waypoint into an action"
             )
             view.build_sampler_controls()
+        self._initial = {n: getattr(self, n).value for n in CARRIED}
         for h in (self.samples, self.steps, self.scale, self.grad_norm, self.gradient, self.method):
             h.on_update(lambda _: self.refresh())
         for h in (self.replan, self.warm):

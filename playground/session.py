@@ -22,8 +22,10 @@ from dog_core.errors import DogError
 from dog_core.goals import Goal
 from dog_core.planning.agent import Agent, in_force_energies
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
+from playground.denoising import DenoisingPanel
 from playground.keys import Keyboard
 from playground.latest_wins import LatestWins
+from playground.replay import ReplayPanel
 from playground.rollout_controls import SECONDS_X, RolloutControls
 from playground.sampler_panel import SamplerPanel
 from playground.session_recording import SessionRecording
@@ -34,13 +36,15 @@ RTF_EVERY = 10
 PLOT_COLORS = ["purple", "red", "orange", "green", "blue", "brown", "magenta", "olive"]
 
 
-class Session(SamplerPanel, RolloutControls):
+class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
     """Everything one client sees and does; `view` holds what is particular to the world."""
 
-    def __init__(self, client: viser.ClientHandle, shared) -> None:
+    def __init__(self, client: viser.ClientHandle, shared, scenes: tuple[str, ...] = (), on_switch=None) -> None:
+        """`scenes`: what the tab's Scene dropdown offers; `on_switch(session, scene)` switches it."""
         from playground.views import view_for
 
         self.client, self.shared = client, shared
+        self.scenes, self._on_switch = tuple(scenes), on_switch
         self.world = shared.world
         self.dims = self.world.scene.state_dims
         self.dt = float(self.world.scene.dt)
@@ -88,6 +92,15 @@ class Session(SamplerPanel, RolloutControls):
                 "help": self.keyboard_help,
             },
         )
+        if self.scenes:
+            here = self.world.scene.name
+            self.scene_choice = gui.add_dropdown(
+                "Scene",
+                self.scenes if here in self.scenes else (here, *self.scenes),
+                initial_value=here,
+                hint="every world with a shipped model; switching keeps the sampler settings you changed",
+            )
+            self.scene_choice.on_update(lambda _: self._switch_scene())
         view.build_goal_controls()
         self._build_sampler_panel()
         with gui.add_folder("Run") as self.run_folder:
@@ -108,12 +121,21 @@ class Session(SamplerPanel, RolloutControls):
                 hint="also sample the fan from the same noise without the goal, in grey (costs a second sample)",
             )
             self.legend = gui.add_markdown("")
+        self._build_denoising_panel()
+        self._build_replay_panel()
         self.overlay.on_update(lambda _: self._toggle_overlay())
         self.run_button.on_click(lambda _: self.run())
         self.pause_button.on_click(lambda _: self.pause())
         step.on_click(lambda _: self.step_once())
         reset.on_click(lambda _: self.reset())
         self.record.on_update(lambda _: self._toggle_recording())
+
+    def _switch_scene(self) -> None:
+        """The Scene dropdown changed: the server swaps this tab's session (on a thread: the new
+        world's model may have to load first)."""
+        name = self.scene_choice.value
+        if name != self.world.scene.name and self._on_switch is not None and not self.closed:
+            threading.Thread(target=self._on_switch, args=(self, name), daemon=True).start()
 
     # -- keys ----------------------------------------------------------------------------------
     def run_or_pause(self) -> None:
@@ -199,6 +221,8 @@ class Session(SamplerPanel, RolloutControls):
             if self.agent is not agent:  # Reset while it was planning: the plan is for a finished episode
                 return
         agent.follow(plan, step)
+        if self.running:
+            self._replay_plan(step, plan, anchor)
         with self.lock:
             self.last_latency_ms = plan.seconds * 1000
             self._in_force = in_force_energies(plan, 0)
@@ -207,6 +231,8 @@ class Session(SamplerPanel, RolloutControls):
             self._show_plan(plan, anchor)
             if self.overlay.value and not self.worker.has_pending:
                 self._draw_unguided(state, settings, seed, anchor, plan)
+            if self.watching and not self.worker.has_pending:
+                self._record_denoising(state, settings, seed, history, anchor)
 
     def _draw_unguided(self, state: np.ndarray, settings: SamplerSettings, seed: int, anchor, plan: Plan) -> None:
         """The fan the same noise gives without the goal (scale 0, same seed, samples and steps),
@@ -299,6 +325,7 @@ class Session(SamplerPanel, RolloutControls):
             return self.view.goal_spec(), self.view.obstacles()
 
     def _reset_world(self) -> None:
+        self.end_replay()
         with self.lock:
             self.env_step, self.sim_time = 0, 0.0
             self._series = {"t": []}
@@ -365,6 +392,7 @@ class Session(SamplerPanel, RolloutControls):
             self.sim_time += self.dt
             energies = dict(self._in_force)
         self.recording.step(self.env_step, self.state, act, energies)
+        self._replay_step()
         self.view.draw_state(terminated)
         if self.env_step % self.view.plot_every == 0:
             self._plot(energies)

@@ -262,6 +262,52 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
     assert wait_for(lambda: len(app.sessions) == 0, 20)
 
 
+def row_of(page, label: str):
+    """The GUI row (label and input) of a control, found by its label text."""
+    return page.get_by_text(label, exact=True).locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium")
+def test_browser_scrubber_replay_and_scene_dropdown(app):
+    """In the real page: open the denoising scrubber and move it to the noise, run and play the
+    rollout back, then switch the tab to the hopper with the Scene dropdown."""
+    playwright = pytest.importorskip("playwright.sync_api")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        page = browser.new_page(viewport={"width": 1200, "height": 800})
+        page.goto(app.url)
+        assert wait_for(lambda: len(app.sessions) == 1, 60), "the page never connected"
+        ((cid, session),) = app.sessions.items()
+        assert session.worker.wait_idle(120)
+        page.get_by_text("Denoising", exact=True).click()  # the folder opens
+        page.get_by_text("Watch the denoising", exact=True).click()
+        assert wait_for(lambda: session.denoising is not None, 60), "the scrubber never recorded"
+        number = row_of(page, "Reverse step").locator("input.mantine-NumberInput-input").first
+        number.fill("0")
+        number.press("Enter")
+        page.get_by_text("the noise", exact=False).first.wait_for(timeout=20_000)
+        assert session.scrub.value == 0
+        page.get_by_text("Watch the denoising", exact=True).click()
+        assert wait_for(lambda: session.denoising is None, 20)
+        page.evaluate("document.activeElement && document.activeElement.blur()")
+        page.keyboard.press("Space")  # run
+        assert wait_for(lambda: session.env_step >= 20, 60), "Run did not start"
+        page.keyboard.press("Space")  # pause
+        assert wait_for(lambda: not session.running and len(session.rollouts) == 1, 20)
+        page.get_by_text("Rollouts", exact=True).click()
+        row_of(page, "Rollout").locator("input").first.click()
+        page.get_by_role("option", name=session.rollouts[0].label).click()
+        assert wait_for(lambda: session.replaying is session.rollouts[0], 20), "choosing a rollout did not replay it"
+        page.get_by_text("replaying", exact=False).first.wait_for(timeout=20_000)
+        row_of(page, "Scene").locator("input").first.click()
+        page.get_by_role("option", name="hopper").click()
+        assert wait_for(lambda: app.sessions[cid].world.scene.name == "hopper", 120), "the tab never switched"
+        assert app.sessions[cid].worker.wait_idle(120)
+        page.get_by_text("Stay-up weight", exact=True).wait_for(timeout=20_000)  # the hopper's panel
+        browser.close()
+    assert wait_for(lambda: len(app.sessions) == 0, 20)
+
+
 def test_the_session_recording_holds_every_tab_after_stop(app):
     """`--record`: after the server stops (as on Ctrl-C) the file holds the tabs' episodes."""
     app.stop()

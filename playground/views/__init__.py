@@ -6,8 +6,9 @@ own state exists, and provides:
 
 - `label` (the page title), `preview` (a cheap first sampler for a new goal, or None) and
   `plot_every` (env steps between plot updates);
-- `draw_world(server, world)` (a static method): the static scene and initial camera that every
-  tab shares;
+- `draw_world(scene, world)` and `frame_camera(camera, world)` (static methods): the static world
+  drawn into one tab's scene (each tab picks its own scene), and a camera that frames it (the
+  server's initial camera, or a tab's after a switch);
 - `sampler_defaults()`: the Sampler panel's initial values;
 - `build_goal_controls()`, `build_sampler_controls()`, `build_run_controls()`: its GUI, into the
   session's client, before, inside and after the session's own Sampler / Run folders;
@@ -20,6 +21,10 @@ own state exists, and provides:
   (returns the status line), `draw_state(terminated)` (after every env step), `plot(t)` (its plots at the times t);
 - `draw_unguided(plan, anchor)` (the unguided fan from the same noise, in grey; `None` removes
   it) and `legend(plan, unguided)` (the markdown that says what the fan's colours mean);
+- `draw_denoising(guided, unguided, energy, anchor)`: one reverse step's x_t [N, H, D] of the
+  guided and the unguided sample side by side, its fan hidden meanwhile (`None`: back to the fan);
+- `draw_replay(state, anchor, trail_states, trail_anchors)` and `end_replay()`: a recorded moment
+  of a rollout in the scene, and back to the live one;
 - optionally `remove_selected()` (the Delete key; a view without obstacles leaves it out) and
   `help_lines` (extra lines for the help);
 - `stop(terminated)`: why a rollout ends here, as (reason, notification colour), or None (the

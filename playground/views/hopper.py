@@ -61,6 +61,8 @@ def slider_weights(goal: str) -> HopperWeights:
 HOPPER_PRESETS: dict[str, HopperWeights] = {n: slider_weights(s.goal) for n, s in HOPPER_SCENARIOS.items()}
 """The sliders of each preset: the scenarios of `evaluate --scene hopper`."""
 BODY_RGB = (204, 153, 102)
+DENOISE_LIFT = 1.2
+"""Metres above the guided torso paths at which the scrubber draws the unguided ones."""
 GHOST_RGB = (235, 235, 255)
 
 
@@ -94,11 +96,14 @@ class HopperView:
         self._vx: list[float] = []
         self._z: list[float] = []
         self._unguided = None
+        self._fan: dict[str, object] = {}
+        """The plan's nodes by name, hidden while the denoising scrubber draws in their place."""
+        self._denoise: dict[str, object] = {}
+        self.scrubbing = False
 
     @staticmethod
-    def draw_world(server: viser.ViserServer, world) -> None:
-        """The floor with a stripe every metre, and a camera beside the start, for every tab."""
-        sc = server.scene
+    def draw_world(sc: viser.SceneApi, world) -> None:
+        """The floor with a stripe every metre, into a tab's scene."""
         sc.set_up_direction("+z")
         floor = trimesh.creation.box(extents=(80.0, 2.0, 0.02))
         floor.apply_translation((38.0, 0.0, -0.01))
@@ -106,7 +111,10 @@ class HopperView:
         sc.add_mesh_trimesh("/world/floor", floor)
         stripes = np.array([[[k, -1.0, 0.001], [k, 1.0, 0.001]] for k in range(-2, 79)], np.float32)
         sc.add_line_segments("/world/metres", stripes, (120, 140, 160), thickness=0.01)
-        cam = server.initial_camera
+
+    @staticmethod
+    def frame_camera(cam, world) -> None:
+        """A camera beside the start (the server's initial one, or a tab's after a switch)."""
         cam.look_at, cam.position, cam.up = (0.0, 0.0, 0.8), (0.5, -4.0, 1.4), (0.0, 0.0, 1.0)
 
     def sampler_defaults(self) -> SamplerSettings:
@@ -219,9 +227,11 @@ class HopperView:
         self.body_handles = [sc.add_mesh_trimesh(f"/hopper/{n}", m) for n, m in zip(self.poser.names, body)]
         self._draw_body()
 
-    def _draw_body(self) -> None:
-        d, x = self.poser.data, self.x
-        self.poser.segments(x, self.session.state)  # runs the kinematics into poser.data
+    def _draw_body(self, x: float | None = None, state: np.ndarray | None = None) -> None:
+        """The body at (x, state): the live one by default, a recorded one in a replay."""
+        d = self.poser.data
+        x = self.x if x is None else x
+        self.poser.segments(x, self.session.state if state is None else state)  # runs the kinematics into poser.data
         quat = np.zeros(4)
         for h, g in zip(self.body_handles, self.poser.geoms):
             mujoco.mju_mat2Quat(quat, d.geom_xmat[g])
@@ -242,19 +252,24 @@ class HopperView:
         plans, energy = plans_and_energy(plan)
         ghosts = self.ghost_poser.plan_segments(x0, plans[plan.chosen[0]], self.plan_dt, every=4)
         sc = self.client.scene
-        sc.add_line_segments("/session/ghosts", ghosts.reshape(-1, 2, 3), GHOST_RGB, thickness=0.02)
+        fan = self._fan
+        fan["ghosts"] = sc.add_line_segments("/session/ghosts", ghosts.reshape(-1, 2, 3), GHOST_RGB, thickness=0.02)
         seg = self._torso_segments(plans, x0)
         per_plan = seg.shape[1]
         cols = segment_colors(fan_colors(energy, FLOOR_RGB), per_plan)
-        sc.add_line_segments("/session/plans", seg.reshape(-1, 2, 3), cols, thickness=FAN_STYLE.thin)
+        fan["plans"] = sc.add_line_segments("/session/plans", seg.reshape(-1, 2, 3), cols, thickness=FAN_STYLE.thin)
         best = best_plans(energy)
-        sc.add_line_segments(
+        fan["best"] = sc.add_line_segments(
             "/session/plans_best",
             seg[best].reshape(-1, 2, 3),
             segment_colors(energy_colors(energy)[best], per_plan),
             thickness=FAN_STYLE.thick,
         )
-        sc.add_line_segments("/session/chosen", seg[plan.chosen[0]], (255, 255, 255), thickness=FAN_STYLE.chosen / 2)
+        fan["chosen"] = sc.add_line_segments(
+            "/session/chosen", seg[plan.chosen[0]], (255, 255, 255), thickness=FAN_STYLE.chosen / 2
+        )
+        if self.scrubbing:
+            self._show_fan(False)
         mean_vx, mean_z = float(plans[..., VX].mean()), float(plans[..., Z].mean())
         return (
             f"plan: {plan.seconds * 1000:.0f} ms, {len(plans)} samples; planned vx {mean_vx:.2f} m/s, z {mean_z:.2f} m"
@@ -270,13 +285,53 @@ class HopperView:
         """The unguided torso paths from the same noise, in grey behind the guided ones (None: remove)."""
         if plan is None:
             if self._unguided is not None:
+                self._fan.pop("unguided", None)
                 self._unguided.remove()
                 self._unguided = None
             return
         seg = self._torso_segments(plans_and_energy(plan)[0], x0, y=0.35)
-        self._unguided = self.client.scene.add_line_segments(
+        self._unguided = self._fan["unguided"] = self.client.scene.add_line_segments(
             "/session/unguided", seg.reshape(-1, 2, 3), FAN_STYLE.unguided_rgb, thickness=FAN_STYLE.thin
         )
+        if self.scrubbing:
+            self._show_fan(False)
+
+    def _show_fan(self, visible: bool) -> None:
+        for handle in self._fan.values():
+            try:
+                handle.visible = visible
+            except Exception:  # noqa: BLE001 - a node removed since
+                pass
+
+    def draw_denoising(self, guided: np.ndarray | None, unguided: np.ndarray | None, energy, x0=None) -> None:
+        """One reverse step's x_t [N, H, D] as torso paths: the guided ones in the colour of their
+        final energy where the plans go (the plan hidden meanwhile), the unguided ones from the same
+        noise in grey, DENOISE_LIFT above them; None closes the scrubber."""
+        sc = self.client.scene
+        if guided is None:
+            if self.scrubbing:
+                self.scrubbing = False
+                for h in self._denoise.values():
+                    h.remove()
+                self._denoise = {}
+                self._show_fan(True)
+            return
+        if not self.scrubbing:
+            self.scrubbing = True
+            self._show_fan(False)
+        seg = self._torso_segments(guided, x0)
+        cols = segment_colors(fan_colors(energy, FLOOR_RGB), seg.shape[1])
+        d = self._denoise
+        d["guided"] = sc.add_line_segments(
+            "/session/denoise/guided", seg.reshape(-1, 2, 3), cols, thickness=FAN_STYLE.thin * 1.5
+        )
+        grey = self._torso_segments(unguided, x0)
+        grey[..., 2] += DENOISE_LIFT
+        d["unguided"] = sc.add_line_segments(
+            "/session/denoise/unguided", grey.reshape(-1, 2, 3), FAN_STYLE.unguided_rgb, thickness=FAN_STYLE.thin * 1.5
+        )
+        for key, text, z in (("guided", "guided", 0.4), ("unguided", "unguided, same noise", 0.4 + DENOISE_LIFT)):
+            d[f"label_{key}"] = sc.add_label(f"/session/denoise/label_{key}", text, position=(x0 - 0.3, 0.3, z))
 
     def legend(self, plan: Plan, unguided: bool) -> str:
         return legend(plans_and_energy(plan)[1], unguided, what="torso paths")
@@ -293,4 +348,19 @@ class HopperView:
 
     def on_reset(self) -> None:
         self._vx, self._z = [], []
+        self._draw_body()
+
+    def draw_replay(self, state: np.ndarray, x: float, trail: np.ndarray, xs: list) -> None:
+        """A recorded moment: the body where it was and its torso's path up to then."""
+        self._draw_body(float(x), state)
+        if len(trail) >= 2:
+            torso = np.stack([np.asarray(xs, np.float32), np.zeros(len(xs), np.float32), trail[:, Z]], axis=-1)
+            pts = np.stack([torso[:-1], torso[1:]], axis=1).astype(np.float32)
+            self._trail = self.client.scene.add_line_segments("/session/trail", pts, (90, 170, 255), thickness=0.02)
+
+    def end_replay(self) -> None:
+        """Back to the live body."""
+        if getattr(self, "_trail", None) is not None:
+            self._trail.remove()
+            self._trail = None
         self._draw_body()

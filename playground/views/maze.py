@@ -35,6 +35,8 @@ from playground.views.maze_goal import MazeGoalPanel
 from playground.views.meshes import FLOOR_RGB, OBSTACLE_RGB, WALL_RGB, floor_mesh, geoms_mesh
 
 PLAN_Z = 0.02
+DENOISE_GAP = 0.8
+"""Metres between the maze and its copy that shows the unguided denoising."""
 SELECTED_RGB = (255, 150, 40)
 """The selected obstacle (Delete removes it) is drawn orange, the others red."""
 DENSITY_Z = 0.008
@@ -85,20 +87,29 @@ class MazeView(MazeGoalPanel):
         self._n_obstacles_drawn = 0
         self._speed: list[float] = []
         self.plan_lines = None
+        self._fan: dict[str, object] = {}
+        """The fan's nodes by name, hidden while the denoising scrubber draws in their place."""
+        self.scrubbing = False
+
+    @property
+    def env_model(self):
+        return PointMazeEnv(self.layout).model
 
     @staticmethod
-    def draw_world(server: viser.ViserServer, world) -> None:
-        """The floor and walls (from the MuJoCo model) and a camera over the maze, for every tab."""
+    def draw_world(sc: viser.SceneApi, world) -> None:
+        """The floor and walls (from the MuJoCo model), into a tab's scene."""
         layout = world.layout
-        sc = server.scene
         sc.set_up_direction("+z")
         sc.add_mesh_trimesh("/world/floor", floor_mesh(layout.bounds))
         walls = geoms_mesh(PointMazeEnv(layout).model, "wall_", WALL_RGB)
         if walls is not None:
             sc.add_mesh_trimesh("/world/walls", walls)
-        rows, cols = layout.shape
+
+    @staticmethod
+    def frame_camera(cam, world) -> None:
+        """A camera over the whole maze (the server's initial one, or a tab's after a switch)."""
+        rows, cols = world.layout.shape
         cx, cy = (rows - 1) / 2, (cols - 1) / 2
-        cam = server.initial_camera
         cam.look_at = (cx, cy, 0.0)
         cam.position = (cx - 0.45 * rows, cy, 1.15 * max(rows, cols))
         cam.up = (0.0, 0.0, 1.0)
@@ -224,6 +235,7 @@ class MazeView(MazeGoalPanel):
                     handle.position = (x, y, 0.05)
 
     def _remove(self, name: str) -> None:
+        self._fan.pop(name, None)
         handle = self._nodes.pop(name, None)
         if handle is not None:
             handle.remove()
@@ -241,23 +253,28 @@ class MazeView(MazeGoalPanel):
             self.plan_lines = sc.add_line_segments("/session/plans", points, cols, thickness=FAN_STYLE.thin)
         else:
             self.plan_lines.points, self.plan_lines.colors = points, cols
+        self._fan["/session/plans"] = self.plan_lines
         best = best_plans(energy)
         lift = np.array([0, 0, 0.003], np.float32)
-        sc.add_line_segments(
+        self._fan["/session/plans_best"] = sc.add_line_segments(
             "/session/plans_best",
             seg[best].reshape(-1, 2, 3) + lift,
             segment_colors(energy_colors(energy)[best], seg.shape[1]),
             thickness=FAN_STYLE.thick,
         )
         chosen = plan_fan_segments(xy[plan.chosen[0]][None], every=1)[0]
-        sc.add_line_segments("/session/chosen", chosen + 2 * lift, (255, 255, 255), thickness=FAN_STYLE.chosen)
+        self._fan["/session/chosen"] = sc.add_line_segments(
+            "/session/chosen", chosen + 2 * lift, (255, 255, 255), thickness=FAN_STYLE.chosen
+        )
         self._draw_density(xy[:, -1])
+        if self.scrubbing:
+            self._show_fan(False)
         return f"plan: {plan.seconds * 1000:.0f} ms, {len(plans)} samples"
 
     def _draw_density(self, ends: np.ndarray) -> None:
         bounds = self.layout.bounds
         x0, y0, x1, y1 = bounds
-        self.client.scene.add_image(
+        self._fan["/session/ends"] = self.client.scene.add_image(
             "/session/ends",
             endpoint_density(ends, bounds),
             render_width=x1 - x0,
@@ -275,8 +292,64 @@ class MazeView(MazeGoalPanel):
             return
         seg = plan_fan_segments(plan.plans[0][:, :, :2])
         seg[..., 2] -= 0.005
-        self._nodes["/session/unguided"] = self.client.scene.add_line_segments(
+        self._nodes["/session/unguided"] = self._fan["/session/unguided"] = self.client.scene.add_line_segments(
             "/session/unguided", seg.reshape(-1, 2, 3), FAN_STYLE.unguided_rgb, thickness=FAN_STYLE.thin
+        )
+        if self.scrubbing:
+            self._show_fan(False)
+
+    def _show_fan(self, visible: bool) -> None:
+        for handle in self._fan.values():
+            try:
+                handle.visible = visible
+            except Exception:  # noqa: BLE001 - a node removed since (the overlay turned off)
+                pass
+
+    def draw_denoising(self, guided: np.ndarray | None, unguided: np.ndarray | None, energy, anchor=None) -> None:
+        """One reverse step's x_t [N, H, D]: the guided fan on the maze (the fan hidden meanwhile),
+        each plan in the colour of its final energy, and the unguided one from the same noise in
+        grey on a copy of the maze beside it; None closes the scrubber (the fan comes back)."""
+        sc, (x0, y0, x1, y1) = self.client.scene, self.layout.bounds
+        dy = (y1 - y0) + DENOISE_GAP
+        if guided is None:
+            if self.scrubbing:
+                self.scrubbing = False
+                for name in [n for n in self._nodes if n.startswith("/session/denoise")]:
+                    self._remove(name)
+                self._show_fan(True)
+                self.frame_camera(self.client.camera, self.world)
+            return
+        if not self.scrubbing:
+            self.scrubbing = True
+            self._show_fan(False)
+            copy = {"floor": floor_mesh(self.layout.bounds), "walls": geoms_mesh(self.env_model, "wall_", WALL_RGB)}
+            for key, mesh in copy.items():
+                if mesh is not None:
+                    name = f"/session/denoise/{key}"
+                    self._nodes[name] = sc.add_mesh_trimesh(name, mesh, position=(0.0, dy, 0.0))
+            for key, text, y in (("guided", "guided", 0.0), ("unguided", "unguided, same noise", dy)):
+                name = f"/session/denoise/label_{key}"
+                self._nodes[name] = sc.add_label(
+                    name, text, position=(x0 - 0.3, (y0 + y1) / 2 + y, 0.3), anchor="bottom-center"
+                )
+            cam = self.client.camera
+            rows, cols = self.layout.shape
+            cx, cy = (x0 + x1) / 2, (y0 + y1 + dy) / 2
+            cam.look_at, cam.up = (cx, cy, 0.0), (0.0, 0.0, 1.0)
+            cam.position = (cx - 0.45 * rows, cy, 1.15 * max(rows, cols) + 0.55 * dy)
+        seg = plan_fan_segments(guided[:, :, :2], every=2)
+        lift = np.array([0, 0, 0.004], np.float32)
+        cols_ = segment_colors(fan_colors(energy, FLOOR_RGB), seg.shape[1])
+        self._nodes["/session/denoise/guided"] = sc.add_line_segments(
+            "/session/denoise/guided", seg.reshape(-1, 2, 3) + lift, cols_, thickness=FAN_STYLE.thin * 1.5
+        )
+        grey = plan_fan_segments(unguided[:, :, :2], every=2)
+        grey[..., 1] += dy
+        self._nodes["/session/denoise/unguided"] = sc.add_line_segments(
+            "/session/denoise/unguided",
+            grey.reshape(-1, 2, 3) + lift,
+            FAN_STYLE.unguided_rgb,
+            thickness=FAN_STYLE.thin * 1.5,
         )
 
     def legend(self, plan: Plan, unguided: bool) -> str:
@@ -289,12 +362,30 @@ class MazeView(MazeGoalPanel):
         if s.env_step % 3 == 0:
             with self.lock:
                 hist = np.array(s.history)
-            pts = np.zeros((len(hist) - 1, 2, 3), np.float32)
-            pts[:, 0, :2], pts[:, 1, :2] = hist[:-1, :2], hist[1:, :2]
-            pts[..., 2] = PLAN_Z
-            self._nodes["/session/trail"] = self.client.scene.add_line_segments(
-                "/session/trail", pts, (90, 170, 255), thickness=0.03
-            )
+            self._draw_trail(hist)
+
+    def _draw_trail(self, hist: np.ndarray) -> None:
+        if len(hist) < 2:
+            self._remove("/session/trail")
+            return
+        pts = np.zeros((len(hist) - 1, 2, 3), np.float32)
+        pts[:, 0, :2], pts[:, 1, :2] = hist[:-1, :2], hist[1:, :2]
+        pts[..., 2] = PLAN_Z
+        self._nodes["/session/trail"] = self.client.scene.add_line_segments(
+            "/session/trail", pts, (90, 170, 255), thickness=0.03
+        )
+
+    def draw_replay(self, state: np.ndarray, anchor, trail: np.ndarray, anchors: list) -> None:
+        """A recorded moment: the agent where it was and its trail up to then."""
+        self.agent.position = (*state[:2], 0.0)
+        self._draw_trail(trail)
+
+    def end_replay(self) -> None:
+        """Back to the live agent and trail."""
+        with self.lock:
+            hist = np.array(self.session.history)
+        self.agent.position = (*self.session.state[:2], 0.0)
+        self._draw_trail(hist)
 
     def plot(self, t: np.ndarray) -> None:
         """The speed plot, at the session's plot times `t`."""
