@@ -115,7 +115,8 @@ class HopperView:
     @staticmethod
     def frame_camera(cam, world) -> None:
         """A camera beside the start (the server's initial one, or a tab's after a switch)."""
-        cam.look_at, cam.position, cam.up = (0.0, 0.0, 0.8), (0.5, -4.0, 1.4), (0.0, 0.0, 1.0)
+        # up, position, then look_at: a tab's camera moves its look_at along with a new position
+        cam.up, cam.position, cam.look_at = (0.0, 0.0, 1.0), (0.5, -4.0, 1.4), (0.0, 0.0, 0.8)
 
     def sampler_defaults(self) -> SamplerSettings:
         return replace(self.world.sampler_defaults(), samples=16)  # the page's 16 plans, as before
@@ -238,8 +239,8 @@ class HopperView:
             h.position, h.wxyz = tuple(d.geom_xpos[g]), tuple(quat)
         cam = self.client.camera
         try:
+            cam.position = (x + 0.5, -4.0, 1.4)  # then look_at: setting position shifts look_at with it
             cam.look_at = (x, 0.0, 0.8)
-            cam.position = (x + 0.5, -4.0, 1.4)
         except Exception:  # noqa: BLE001 - a camera not yet known to the client
             pass
 

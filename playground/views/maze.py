@@ -110,9 +110,10 @@ class MazeView(MazeGoalPanel):
         """A camera over the whole maze (the server's initial one, or a tab's after a switch)."""
         rows, cols = world.layout.shape
         cx, cy = (rows - 1) / 2, (cols - 1) / 2
-        cam.look_at = (cx, cy, 0.0)
-        cam.position = (cx - 0.45 * rows, cy, 1.15 * max(rows, cols))
+        # up, position, then look_at: a tab's camera moves its look_at along with a new position
         cam.up = (0.0, 0.0, 1.0)
+        cam.position = (cx - 0.45 * rows, cy, 1.15 * max(rows, cols))
+        cam.look_at = (cx, cy, 0.0)
 
     def sampler_defaults(self) -> SamplerSettings:
         return replace(self.world.sampler_defaults(), samples=PAGE_SAMPLES)
@@ -335,8 +336,9 @@ class MazeView(MazeGoalPanel):
             cam = self.client.camera
             rows, cols = self.layout.shape
             cx, cy = (x0 + x1) / 2, (y0 + y1 + dy) / 2
-            cam.look_at, cam.up = (cx, cy, 0.0), (0.0, 0.0, 1.0)
+            cam.up = (0.0, 0.0, 1.0)
             cam.position = (cx - 0.45 * rows, cy, 1.15 * max(rows, cols) + 0.55 * dy)
+            cam.look_at = (cx, cy, 0.0)
         seg = plan_fan_segments(guided[:, :, :2], every=2)
         lift = np.array([0, 0, 0.004], np.float32)
         cols_ = segment_colors(fan_colors(energy, FLOOR_RGB), seg.shape[1])
