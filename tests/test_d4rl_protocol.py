@@ -81,10 +81,11 @@ def test_guided_by_reach_alone_dog_scores_above_its_unguided_planner(tmp_path):
     out = tmp_path / "d4rl.json"
     subprocess.run(
         [sys.executable, "-m", "dog_core", "evaluate", "--scene", "maze2d-umaze", "--protocol", "d4rl-multi"]
-        + ["--episodes", "2", "--samples", "4", "--json", str(out)],
+        + ["--episodes", "2", "--samples", "4", "--json", str(out), "--plot", str(tmp_path / "low.png")],
         check=True,
         capture_output=True,
     )
     m = json.loads(out.read_text())
     assert m["protocol"] == "d4rl-multi" and len(m["per_episode"]["score"]) == 2
     assert m["diffuser_published"][0] == pytest.approx(128.9)
+    assert (tmp_path / "low.png").stat().st_size > 0

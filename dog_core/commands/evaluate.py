@@ -179,7 +179,6 @@ def run_protocol_command(args: Evaluate, world) -> int:
             ("--method", args.method),
             ("--go-on", args.go_on),
             ("--record", args.record),
-            ("--plot", args.plot),
             ("--trajectories", args.trajectories),
         )
         if v
@@ -215,6 +214,12 @@ def run_protocol_command(args: Evaluate, world) -> int:
         f"replan p50 {m['plan_latency_ms_p50']:.0f} ms; {seconds:.0f} s"
     )
     write_json(args.json, m)
+    if args.plot:
+        try:
+            world.plot_protocol(result, args.plot)
+        except OSError as e:
+            raise DogError(f"cannot write the figure: {e}") from None
+        print(f"figure of the lowest-scoring episodes: {args.plot}")
     return 0
 
 

@@ -124,3 +124,21 @@ def plot_suite_failures(result, layout: MazeLayout, path: str, most: int = 12) -
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_protocol_failures(result, layout: MazeLayout, path: str, most: int = 12) -> None:
+    """D4RL-protocol episodes that never came within 0.5 of their goal, else the lowest-scoring
+    ones (up to `most`): walls, start (green), goal (red cross), the executed path."""
+    order = np.argsort(result.returns, kind="stable")[:most]
+    plt, fig, axes = _panels(len(order), 4, (3.2, 3.4))
+    for ax, k in zip(axes.flat, order):
+        _draw_floor(ax, layout, ())
+        st = result.rollout.states[k]
+        ax.plot(st[:, 0], st[:, 1], lw=1.2)
+        start, goal = result.episodes.starts[k], result.episodes.targets[k]
+        ax.scatter([start[0]], [start[1]], marker="*", s=120, c="limegreen", edgecolors="k", zorder=4)
+        ax.scatter([goal[0]], [goal[1]], marker="x", s=80, c="red", zorder=4)
+        ax.set_title(f"episode {k}: return {result.returns[k]:.0f}, score {result.scores[k]:.0f}", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

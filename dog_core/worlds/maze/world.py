@@ -167,6 +167,11 @@ class MazeWorld:
             self.layout, self.scene.max_episode_steps, planner, executor, n, settings, agent_config, seed, multi
         )
 
+    def plot_protocol(self, result, path: str) -> None:
+        from dog_core.worlds.maze.metrics import plot_protocol_failures
+
+        plot_protocol_failures(result, self.layout, path)
+
     def pd_controller(self) -> PDController:
         return PDController()
 
