@@ -89,3 +89,30 @@ def test_guided_by_reach_alone_dog_scores_above_its_unguided_planner(tmp_path):
     assert m["protocol"] == "d4rl-multi" and len(m["per_episode"]["score"]) == 2
     assert m["diffuser_published"][0] == pytest.approx(128.9)
     assert (tmp_path / "low.png").stat().st_size > 0
+
+
+def test_reach_in_a_maze_with_inner_walls_measures_the_way_round_them():
+    import torch
+
+    from dog_core.goals import parse_goal
+    from dog_core.worlds.maze.geodesic import reach_through_maze
+
+    medium = get_world("maze2d-medium").layout
+    dims = ("x", "y", "vx", "vy")
+    goal = parse_goal("reach:x=6,y=6 ; speed:sign=1", dims)
+    grounded = reach_through_maze(goal, medium)
+    # (4.3, 4.3) lies 2.4 m from (6, 6) in a straight line, through the wall cell (5, 5); round it
+    # by (4, 6) and (5, 6) it is about 3.1 m, and the way down its gradient leads towards (4, 6)
+    traj = torch.tensor([[[4.3, 4.3, 0.0, 0.0]]], requires_grad=True)
+    straight, through = goal.terms[0].energy(traj).item(), grounded.terms[0].energy(traj).item()
+    assert straight == pytest.approx(2.4**2, abs=0.05) and through == pytest.approx(3.1**2, abs=0.4)
+    (grad,) = torch.autograd.grad(grounded.terms[0].energy(traj).sum(), traj)
+    assert -grad[0, 0, 1] > abs(grad[0, 0, 0]), "downhill is along the corridor (+y), not into the wall (+x)"
+    # in the open, and on the open maze, it is the straight line; other terms are untouched
+    near = torch.tensor([[[5.0, 6.0, 0.0, 0.0]]])
+    assert grounded.terms[0].energy(near).item() == pytest.approx(1.0, abs=0.02)
+    assert grounded.terms[1] is goal.terms[1]
+    assert reach_through_maze(goal, get_world("maze2d-open").layout) is goal
+    # success is still the straight-line test
+    states = np.array([[[6.2, 6.1, 0.0, 0.0]]])
+    assert bool(grounded.satisfied(states)[0])

@@ -12,6 +12,7 @@ anything else -> `expr`.
 
 from __future__ import annotations
 
+import copy
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -111,9 +112,21 @@ class Reach(GoalTerm):
             raise DogError(f"{self.kind}: tol must be a positive distance, got {self.tol:g}")
         self._idx = [_index(self.dims, d) for d in self.targets]
         self._val = torch.tensor(list(self.targets.values()), dtype=torch.float32)
+        self._metric: Callable[[Tensor], Tensor] | None = None
+
+    def with_metric(self, metric: Callable[[Tensor], Tensor]) -> Reach:
+        """This term measuring its distance with `metric` (the named dims' values [..., K] -> the
+        distance to the targets [...]; a maze's distance through its corridors) instead of the
+        straight line. The success test stays the straight line within the tolerance."""
+        term = copy.copy(self)
+        term._metric = metric
+        return term
 
     def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
-        sq = ((traj[..., self._idx] - self._val.to(traj.dtype)) ** 2).sum(-1)  # [B, H]
+        if self._metric is not None:
+            sq = self._metric(traj[..., self._idx]) ** 2  # [B, H]
+        else:
+            sq = ((traj[..., self._idx] - self._val.to(traj.dtype)) ** 2).sum(-1)  # [B, H]
         if self.at == "mean":
             return sq.mean(dim=1)
         return sq[:, -1] if self.at == "end" else sq.min(dim=1).values

@@ -290,6 +290,7 @@ class Agent:
         if self.config.obstacle_avoid is not None:
             dims = self.planner.state_dims
             self.goal = goal_with_avoid_terms(own_goal, batch.solid_obstacles(), self.config.obstacle_avoid, dims)
+        self.goal = batch.ground_goal(self.goal)
         try:
             return self._run(batch, seed, done_fn, keep_plans, observer, episode_names)
         finally:

@@ -29,6 +29,10 @@ class EpisodeBatch(Protocol):
         """Per episode: the shape specs of the solid obstacles its env holds (the agent adds their
         avoid terms to the goal, `AgentConfig.obstacle_avoid`)."""
 
+    def ground_goal(self, goal):
+        """`goal` as this batch's world measures it (a maze with inner walls: each `reach` through
+        its corridors; elsewhere the goal itself)."""
+
     def touched_obstacle(self, e: int) -> bool:
         """Whether episode e is now in contact with an added obstacle."""
 

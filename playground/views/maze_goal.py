@@ -16,6 +16,7 @@ from dog_core.errors import DogError
 from dog_core.goals.goal import Goal, parse_term
 from dog_core.goals.obstacles import with_avoid_terms
 from dog_core.shapes import Box, Circle
+from dog_core.worlds.maze.geodesic import reach_through_maze
 from playground import goal_rows as gr
 from playground.views.meshes import ray_floor_hit, screen_ray
 
@@ -58,8 +59,11 @@ class MazeGoalPanel:
 
     # -- the goal ------------------------------------------------------------------------------
     def goal(self) -> Goal:
+        """The goal the planner gets: the rows' terms, each `reach` measured through the maze's
+        corridors where it has inner walls (`dog_core.worlds.maze.geodesic`), as the CLI's agent does."""
         with self.lock:
-            return gr.build_goal(self.rows, self.dims)
+            goal = gr.build_goal(self.rows, self.dims)
+        return reach_through_maze(goal, self.layout)
 
     def goal_spec(self) -> str:
         with self.lock:

@@ -42,6 +42,9 @@ class HopperEpisodes:
         reward, healthy = hopper_step(self.model, self.datas[e], a, self.nstep, self.dt, self.obs[e])
         return reward, not healthy
 
+    def ground_goal(self, goal):
+        return goal
+
     def solid_obstacles(self) -> list[tuple[str, ...]]:
         return [()] * self.n
 

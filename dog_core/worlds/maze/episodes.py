@@ -45,6 +45,11 @@ class MazeEpisodes:
     def solid_obstacles(self) -> list[tuple[str, ...]]:
         return [tuple(shape.to_spec() for shape in env.obstacles) for env in self.envs]
 
+    def ground_goal(self, goal):
+        from dog_core.worlds.maze.geodesic import reach_through_maze
+
+        return reach_through_maze(goal, self.env.layout)
+
     def touched_obstacle(self, e: int) -> bool:
         d, env = self.datas[e], self.envs[e]
         obstacles, particle = env._obstacle_geoms, env._particle_geom
