@@ -50,6 +50,15 @@ class FanStyle:
 FAN_STYLE = FanStyle()
 
 
+def set_visible(handles, visible: bool) -> None:
+    """Show or hide scene nodes, skipping any removed since (the overlay turned off)."""
+    for handle in handles:
+        try:
+            handle.visible = visible
+        except Exception:  # noqa: BLE001 - a node removed since
+            pass
+
+
 def plans_and_energy(plan) -> tuple[np.ndarray, np.ndarray]:
     """The first start's plans [N, H, D] and energies [N] of a `Plan`."""
     return plan.plans[0], plan.energy[0]

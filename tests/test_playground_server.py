@@ -291,15 +291,22 @@ def test_term_cards_keys_tooltips_and_the_status_line(app):
         assert client.wait(lambda: session.view.mode.value == "circle", 20)
         client.click_floor(4.0, 4.0)
         assert client.wait(lambda: len(gr.obstacles_of(session.view.rows, session.dims)) == 1, 20)
-        for card in ("reach", "avoid"):
-            for label in ("weight", "params", "on", "remove"):
-                client.gui_uuid(label, folder=card)  # raises if the card lacks it
+
+        def has_card(card: str) -> bool:
+            try:
+                return all(client.gui_uuid(label, folder=card) for label in ("weight", "params", "on", "remove"))
+            except KeyError:  # not on the wire yet
+                return False
+
+        assert client.wait(lambda: has_card("reach") and has_card("avoid"), 20)
         assert client.gui_value("params", folder="avoid").startswith("circle,cx=4,cy=4")
         # Delete removes the selected obstacle (the one drawn last); the card's remove icon the same.
+        first_card = client.gui_uuid("remove", folder="avoid")
         client.trigger(KEYS["remove"].does.capitalize())
         assert client.wait(lambda: gr.obstacles_of(session.view.rows, session.dims) == [], 20)
         client.click_floor(4.0, 4.0)
         assert client.wait(lambda: len(gr.obstacles_of(session.view.rows, session.dims)) == 1, 20)
+        assert client.wait(lambda: has_card("avoid") and client.gui_uuid("remove", folder="avoid") != first_card, 20)
         client.press("remove", folder="avoid")
         assert client.wait(lambda: gr.obstacles_of(session.view.rows, session.dims) == [], 20)
         client.set_gui("Click sets", "target")

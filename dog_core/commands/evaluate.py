@@ -215,10 +215,7 @@ def run_protocol_command(args: Evaluate, world) -> int:
     )
     write_json(args.json, m)
     if args.plot:
-        try:
-            world.plot_protocol(result, args.plot)
-        except OSError as e:
-            raise DogError(f"cannot write the figure: {e}") from None
+        write_figure(world.plot_protocol, result, args.plot)
         print(f"figure of the lowest-scoring episodes: {args.plot}")
     return 0
 
@@ -264,8 +261,13 @@ def run_suite_command(args: Evaluate, world) -> int:
     }
     write_json(args.json, report)
     if args.plot:
-        try:
-            world.plot_suite(result, args.plot)
-        except OSError as e:
-            raise DogError(f"cannot write {args.plot}: {e.strerror}") from None
+        write_figure(world.plot_suite, result, args.plot)
     return 0
+
+
+def write_figure(draw, result, path: str) -> None:
+    """`draw(result, path)`, a disk error as one line naming the file."""
+    try:
+        draw(result, path)
+    except OSError as e:
+        raise DogError(f"cannot write {path}: {e.strerror}") from None

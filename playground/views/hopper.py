@@ -27,7 +27,15 @@ from dog_core.worlds.hopper.env import STATE_DIMS, VX, Z
 from dog_core.worlds.hopper.episodes import HopperEpisodes
 from dog_core.worlds.hopper.pose import HopperPoser, integrate_x
 from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS, STAY_UP_Z
-from playground.plan_fan import FAN_STYLE, best_plans, fan_colors, legend, plans_and_energy, segment_colors
+from playground.plan_fan import (
+    FAN_STYLE,
+    best_plans,
+    fan_colors,
+    legend,
+    plans_and_energy,
+    segment_colors,
+    set_visible,
+)
 from playground.rollout_controls import SECONDS_X
 from playground.views.meshes import FLOOR_RGB
 
@@ -298,11 +306,7 @@ class HopperView:
             self._show_fan(False)
 
     def _show_fan(self, visible: bool) -> None:
-        for handle in self._fan.values():
-            try:
-                handle.visible = visible
-            except Exception:  # noqa: BLE001 - a node removed since
-                pass
+        set_visible(self._fan.values(), visible)
 
     def draw_denoising(self, guided: np.ndarray | None, unguided: np.ndarray | None, energy, x0=None) -> None:
         """One reverse step's x_t [N, H, D] as torso paths: the guided ones in the colour of their

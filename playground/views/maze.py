@@ -29,6 +29,7 @@ from playground.plan_fan import (
     legend,
     plans_and_energy,
     segment_colors,
+    set_visible,
 )
 from playground.rollout_controls import SECONDS_X
 from playground.views.maze_goal import MazeGoalPanel
@@ -300,11 +301,7 @@ class MazeView(MazeGoalPanel):
             self._show_fan(False)
 
     def _show_fan(self, visible: bool) -> None:
-        for handle in self._fan.values():
-            try:
-                handle.visible = visible
-            except Exception:  # noqa: BLE001 - a node removed since (the overlay turned off)
-                pass
+        set_visible(self._fan.values(), visible)
 
     def draw_denoising(self, guided: np.ndarray | None, unguided: np.ndarray | None, energy, anchor=None) -> None:
         """One reverse step's x_t [N, H, D]: the guided fan on the maze (the fan hidden meanwhile),
