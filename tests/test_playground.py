@@ -226,9 +226,10 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         session.record.value = True
         session._toggle_recording()
         assert session.recording.toggled is not None
+        earlier = session.recording.last_rollout_path  # the keys' run/pause above saved a rollout too
         session.run()
         assert wait_for(lambda: not session.running, 120), "the rollout never finished"
-        assert wait_for(lambda: session.recording.last_rollout_path is not None, 10)
+        assert wait_for(lambda: session.recording.last_rollout_path not in (None, earlier), 10)
         # The target is where the drag above left it, not where the click put it.
         target = gr.target_of(view.rows, view.dims)
         assert target == (2.5, 4.5), session.status.content
