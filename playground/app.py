@@ -114,6 +114,8 @@ class Playground:
 
         torch.set_num_threads(config.threads or default_threads())
         self.sessions: dict[int, Session] = {}
+        self.served = {"sessions": 0, "replans run": 0, "superseded": 0, "errors shown": 0}
+        """What the sessions closed so far did (`summary()` adds the open ones)."""
         self._stopped = False
         self._plan_lock = threading.Lock()  # one model call at a time, whichever scene
         self._models: dict[str, Shared] = {}
@@ -181,7 +183,7 @@ class Playground:
     def _disconnect(self, client: viser.ClientHandle) -> None:
         session = self.sessions.pop(client.client_id, None)
         if session is not None:
-            session.close()
+            self._retire(session)
 
     def switch(self, session: Session, scene: str) -> None:
         """Move a tab to another scene: its models (loaded once), its world drawn and framed, the
@@ -198,7 +200,7 @@ class Playground:
             session.scene_choice.value = session.world.scene.name
             return
         kept = session.changed_settings()
-        session.close()
+        self._retire(session)
         if self.sessions.get(client.client_id) is not session:
             return  # the tab closed meanwhile
         client.scene.remove_click_callback("all")
@@ -221,6 +223,23 @@ class Playground:
                 "Scene", f"{shared.world.scene.name}; kept: {', '.join(applied)}", auto_close_seconds=4.0
             )
 
+    def _retire(self, session: Session) -> None:
+        """Close a session (a tab closed, switched scene, or the server stops) and count its work."""
+        if session.closed:
+            return
+        session.close()
+        for key, value in session_counts(session).items():
+            self.served[key] += value
+
+    def summary(self) -> str:
+        """One line on what every tab since the start did: the server prints it when it stops."""
+        totals = dict(self.served)
+        for s in list(self.sessions.values()):
+            if not s.closed:
+                for key, value in session_counts(s).items():
+                    totals[key] += value
+        return ", ".join(f"{key} {value}" for key, value in totals.items())
+
     @property
     def url(self) -> str:
         return f"http://{self.server.get_host()}:{self.server.get_port()}"
@@ -231,10 +250,19 @@ class Playground:
             return
         self._stopped = True
         for s in list(self.sessions.values()):
-            s.close()
+            self._retire(s)
         if self.shared.recorder is not None:
             self.shared.recorder.close()
         self.server.stop()
+
+
+def session_counts(session: Session) -> dict[str, int]:
+    return {
+        "sessions": 1,
+        "replans run": session.worker.ran,
+        "superseded": session.worker.superseded,
+        "errors shown": session.errors_shown,
+    }
 
 
 def _interrupt(signum, frame):  # SIGTERM ends the server like Ctrl-C: files flushed, then exit
@@ -254,5 +282,6 @@ def run(config: PlaygroundConfig) -> None:
     finally:
         app.stop()
         signal.signal(signal.SIGTERM, previous)
+        print(f"served: {app.summary()}", flush=True)
         if app.shared.recorder is not None:
             print(f"session recorded to {app.shared.recorder.path}", flush=True)

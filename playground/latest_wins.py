@@ -20,11 +20,16 @@ class LatestWins:
         self._busy = False
         self._stopped = False
         self._on_error = on_error
+        self.ran = 0
+        """Jobs run (each to its end or its error)."""
+        self.superseded = 0
+        """Jobs replaced by a newer one before they ran."""
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
     def submit(self, job: Callable[[], None]) -> None:
         with self._cv:
+            self.superseded += self._pending is not None
             self._pending = job
             self._cv.notify()
 
@@ -67,5 +72,6 @@ class LatestWins:
                 self._on_error(e)
             finally:
                 with self._cv:
+                    self.ran += 1
                     self._busy = False
                     self._cv.notify_all()

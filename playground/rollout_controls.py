@@ -16,6 +16,9 @@ import time
 
 import viser
 
+MAX_BEHIND_S = 0.05
+"""How far the simulation may fall behind the wall clock before it stops counting the debt: a
+robot slowed by its planner goes on at real time, not faster, once plans come quickly again."""
 SECONDS_X = {"x": viser.uplot.Scale(time=False)}
 """The `scales` of every live plot: its x axis is the rollout's time in seconds, which uPlot would
 otherwise read as UNIX timestamps (the axis said 1970)."""
@@ -69,6 +72,8 @@ class RolloutControls:
                 lag = self.sim_time - (time.perf_counter() - t_start)
                 if lag > 0:
                     time.sleep(lag)
+                elif lag < -MAX_BEHIND_S:  # slowed (waiting for plans): never race to catch up
+                    t_start = time.perf_counter() - self.sim_time
         except BaseException as e:  # noqa: BLE001 - report, never crash the server
             self._stop_reason = f"error: {e}"
             self.show_error(e)

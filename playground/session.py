@@ -3,8 +3,9 @@
 The closed loop is `dog_core.planning.agent.Agent`, one per session: the session's `LatestWins`
 worker calls `agent.plan` then `agent.follow` (so the viser callback threads never block and a
 newer request supersedes a pending one), and the rollout thread calls `agent.act` and steps a
-1-episode batch of the world at up to real time (one env step per env dt), replanning when the
-agent says one is due. Everything that differs between worlds (the goal controls, what is drawn,
+1-episode batch of the world at up to real time (one env step per env dt). When the agent says a
+replan is due, the rollout waits for it (lockstep, as `evaluate`'s loop): the robot never runs on a
+plan older than its replan interval, it slows down instead and the status line says so. Everything that differs between worlds (the goal controls, what is drawn,
 why a rollout stops) is the session's view (playground/views), chosen by `world.draw.view`.
 """
 
@@ -33,6 +34,17 @@ from playground.status_line import StatusLine
 
 RTF_EVERY = 10
 """Env steps between updates of the status line while running."""
+FRAME_S = 1 / 30
+"""While running, the robot is redrawn at most this often (wall seconds): every scene update costs
+the page a redraw, and a page rendered without a GPU took a core drawing the hopper every 2 steps."""
+PLAN_FRAME_S = 0.1
+"""While running, a new plan is drawn at most this often (each is still followed and recorded)."""
+PLOT_FRAME_S = 0.25
+"""While running, the live plots are updated at most this often."""
+SLOWED_BELOW = 0.95
+"""The real-time factor under which the status line says the robot is slowed, and why."""
+PLAN_WAIT_S = 60.0
+"""How long a running robot waits for a due plan before the rollout stops with an error."""
 PLOT_COLORS = ["purple", "red", "orange", "green", "blue", "brown", "magenta", "olive"]
 
 
@@ -55,14 +67,23 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
         self.history: list[np.ndarray] = [self.state.copy()]
         self.env_step, self.sim_time = 0, 0.0
         self.last_latency_ms: float | None = None
+        self.errors_shown = 0
+        self._drawn_at = {"state": -1e9, "plan": -1e9, "plot": -1e9}
+        """When the robot, the plan and the plots were last drawn (the throttles while running)."""
+        self._undrawn_plan = False
         self._in_force: dict[str, float] = {}
         self._series: dict[str, list[float]] = {"t": []}
         self._logged_spec: str | None = None
         self._logged_obstacles: list = []
         self._seeds = np.random.default_rng()
         self._plan_line = "no plan yet"
-        self._rtf_mark: tuple[float, int] | None = None
+        self._rtf_mark: tuple[float, int, float] | None = None
+        self._wait_share = 0.0
         self._rtf: float | None = None
+        self._waited_s = 0.0
+        """Wall seconds the rollout has spent waiting for due plans (the status line's "slowed")."""
+        self._planned = threading.Condition()
+        """Notified when a plan is followed or a planning job ends (what a waiting rollout waits for)."""
         self.worker = LatestWins(f"plan-{client.client_id}", on_error=self.show_error)
         self.recording = SessionRecording(
             client.client_id,
@@ -154,7 +175,8 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
 
     def rollout_changed(self) -> None:
         """Run started or the rollout ended: Run and Pause enabled for what can be done now."""
-        self._rtf_mark, self._rtf = None, None
+        if self.running:  # a new run: its own real-time factor (the last run's stays readable)
+            self._rtf_mark, self._rtf, self._waited_s = None, None, 0.0
         self.run_button.disabled, self.pause_button.disabled = self.running, not self.running
         with self.lock:
             step, t = self.env_step, self.sim_time
@@ -162,6 +184,15 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
             self.status.say(robot=f"running from step {step}")
         else:
             self.status.say(robot=f"{self._stop_reason} at step {step} ({t:.2f} s)")
+            self.view.draw_state(False)  # where it stopped (the frame-rate throttle may have skipped it)
+            if self._undrawn_plan and not self.worker.busy and not self.closed:
+                self.worker.submit(self._draw_followed_plan)  # the plan in force, skipped by the throttle
+
+    def _draw_followed_plan(self) -> None:
+        plan = self.last_plan
+        if plan is not None and self._undrawn_plan and not self.closed:
+            self._undrawn_plan = False
+            self._show_plan(plan, self.view.anchor())
 
     def _new_agent(self) -> Agent:
         planner = self.shared.planner
@@ -202,6 +233,13 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
 
     def _plan_job(self) -> None:
         """Plan from the current state; the agent follows it from the step it was planned at."""
+        try:
+            self._plan_and_show()
+        finally:
+            with self._planned:  # a rollout waiting for this plan (or for the worker) looks again
+                self._planned.notify_all()
+
+    def _plan_and_show(self) -> None:
         with self.lock:
             goal, agent = self.view.goal(), self.agent
             state, step, anchor = self.state.copy(), self.env_step, self.view.anchor()
@@ -221,12 +259,18 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
             if self.agent is not agent:  # Reset while it was planning: the plan is for a finished episode
                 return
         agent.follow(plan, step)
+        with self._planned:
+            self._planned.notify_all()
         if self.running:
             self._replay_plan(step, plan, anchor)
         with self.lock:
             self.last_latency_ms = plan.seconds * 1000
             self._in_force = in_force_energies(plan, 0)
         self.recording.replan(step, plan, goal.to_spec(), settings.describe())
+        if self.running and time.perf_counter() - self._drawn_at["plan"] < PLAN_FRAME_S:
+            self._undrawn_plan = True  # followed, not drawn: the page keeps up (drawn when the run stops)
+            return
+        self._drawn_at["plan"], self._undrawn_plan = time.perf_counter(), False
         if not self.closed:  # a plan that finishes after its tab closed has no page to go to
             self._show_plan(plan, anchor)
             if self.overlay.value and not self.worker.has_pending:
@@ -282,6 +326,7 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
 
     def show_error(self, e: BaseException) -> None:
         msg = str(e) if isinstance(e, DogError) else f"{type(e).__name__}: {e}"
+        self.errors_shown += 1
         self.client.add_notification("Error", msg, auto_close_seconds=6.0, color="red")
         self.status.say(planner=f"error: {msg}")
         self.recording.event(self.env_step, f"error shown: {msg}", level="ERROR")
@@ -339,7 +384,7 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
 
     def step_once(self) -> None:
         if not self.running:
-            self._advance()
+            self._advance(live=lambda: not self.closed)
             self.status.say(robot=f"paused at step {self.env_step} ({self.sim_time:.2f} s)")
 
     def _step_rollout(self) -> str | None:
@@ -356,18 +401,33 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
         return reason
 
     def _say_running(self) -> None:
-        """The robot's part of the status line while running: the step, the sim time and the
-        real-time factor (sim seconds per wall second, smoothed over the last few updates)."""
-        now, step = time.perf_counter(), self.env_step
-        mark, self._rtf_mark = self._rtf_mark, (now, step)
+        """The robot's part of the status line while running: the step, the sim time, the
+        real-time factor (sim seconds per wall second, smoothed over the last few updates) and,
+        below real time, the share of the wall time spent waiting for plans."""
+        now, step, waited = time.perf_counter(), self.env_step, self._waited_s
+        mark, self._rtf_mark = self._rtf_mark, (now, step, waited)
         if mark is not None and step > mark[1] and now > mark[0]:
             rtf = (step - mark[1]) * self.dt / (now - mark[0])
-            self._rtf = rtf if self._rtf is None else 0.7 * self._rtf + 0.3 * rtf
-        rtf = f", {self._rtf:.2f}x real time" if self._rtf is not None else ""
-        self.status.say(robot=f"running: step {step}, {self.sim_time:.2f} s{rtf}")
+            wait = (waited - mark[2]) / (now - mark[0])
+            if self._rtf is None:
+                self._rtf, self._wait_share = rtf, wait
+            else:
+                self._rtf, self._wait_share = 0.7 * self._rtf + 0.3 * rtf, 0.7 * self._wait_share + 0.3 * wait
+        line = f"running: step {step}, {self.sim_time:.2f} s"
+        if self._rtf is not None:
+            line += f", {self._rtf:.2f}x real time"
+            if self._rtf < SLOWED_BELOW:
+                line += f" (slowed: {100 * self._wait_share:.0f}% of the time waiting for plans)"
+        self.status.say(robot=line)
 
-    def _advance(self) -> tuple[str, str] | None:
-        """One env step of the closed loop; returns why the rollout stops here, if it does."""
+    @property
+    def real_time_factor(self) -> float | None:
+        """The status line's smoothed real-time factor while running (None before it is known)."""
+        return self._rtf
+
+    def _advance(self, live=None) -> tuple[str, str] | None:
+        """One env step of the closed loop; returns why the rollout stops here, if it does.
+        `live()` says whether to keep waiting for a due plan (default: while running)."""
         with self.lock:
             obstacles = self.view.obstacles()
             rebuild = obstacles != self._batch_obstacles
@@ -375,14 +435,8 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
         if rebuild:  # solid obstacles changed: the same state in a world with the new ones
             self._new_batch(state)
         agent, t = self.agent, self.env_step
-        if not agent.following:  # nothing to follow yet: wait for the first plan
-            self.status.say(robot="waiting for the first plan")
-            self.request_plan()
-            self.worker.wait_idle(timeout=60.0)
-            if not agent.following:
-                raise DogError("no plan to follow yet")
-        elif agent.replan_due(t) and not self.worker.busy:
-            self.request_plan()  # replan in the background; the agent keeps following the last plan
+        if agent.replan_due(t) and not self._await_plan(agent, t, live or (lambda: self.running)):
+            return None  # paused, reset or closed while it waited: this step is not taken
         act = agent.act(state[None], t)[0]
         _, terminated = self.batch.step(0, act)
         with self.lock:
@@ -393,10 +447,34 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
             energies = dict(self._in_force)
         self.recording.step(self.env_step, self.state, act, energies)
         self._replay_step()
-        self.view.draw_state(terminated)
-        if self.env_step % self.view.plot_every == 0:
+        now = time.perf_counter()
+        if terminated or not self.running or now - self._drawn_at["state"] >= FRAME_S:
+            self._drawn_at["state"] = now
+            self.view.draw_state(terminated)
+        if self.env_step % self.view.plot_every == 0 and now - self._drawn_at["plot"] >= PLOT_FRAME_S:
+            self._drawn_at["plot"] = now
             self._plot(energies)
         return self.view.stop(terminated) or self._arrived(agent)
+
+    def _await_plan(self, agent: Agent, t: int, live) -> bool:
+        """Lockstep with the planner, as `evaluate`'s loop: a replan due at step t is planned from
+        the state at t and followed from t before the step is taken, so the robot never runs on a
+        plan older than the world's replan interval (the page slows down instead, and says so).
+        Returns False if the rollout stopped, or the agent changed (Reset), while it waited."""
+        t0 = time.perf_counter()
+        self.request_plan()
+        deadline = t0 + PLAN_WAIT_S
+        while agent.replan_due(t):
+            if not live() or self.closed or self.agent is not agent:
+                return False
+            if time.perf_counter() > deadline:
+                raise DogError(f"no plan for step {t} after {PLAN_WAIT_S:.0f} s")
+            if not self.worker.busy:  # the job ended without following (superseded, or an error shown)
+                self.request_plan()
+            with self._planned:  # woken by the plan (not polled: polling took the planner's GIL)
+                self._planned.wait_for(lambda: not agent.replan_due(t) or not self.worker.busy, timeout=0.05)
+        self._waited_s += time.perf_counter() - t0
+        return True
 
     def _arrived(self, agent: Agent) -> tuple[str, str] | None:
         """The goal's own arrival test (`Goal.arrival`), as `evaluate` ends an episode: every

@@ -59,9 +59,9 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
         assert client.position("/hopper/torso_geom") is not None
         # The torso paths read like the maze's fan: the best few thicker, the chosen one thickest;
         # every control has a tooltip; the grey unguided paths come only when asked.
-        widths = [
-            client.latest(k)["props"]["thickness"] for k in ("/session/plans", "/session/plans_best", "/session/chosen")
-        ]
+        fan = ("/session/plans", "/session/plans_best", "/session/chosen")
+        assert client.wait(lambda: all(client.latest(k) is not None for k in fan), 30)  # drawn after the ghosts
+        widths = [client.latest(k)["props"]["thickness"] for k in fan]
         assert widths == sorted(widths) and len(set(widths)) == 3
         controls = [m for m in client.gui_elements().values() if m["type"] in CONTROL_TYPES]
         assert controls and [m["props"]["label"] for m in controls if not m["props"].get("hint")] == []
@@ -80,6 +80,8 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
 
         planned = {}
         faster_spec = HOPPER_SCENARIOS["faster"].goal
+        client.set_gui("Samples", 64)  # the mean of a wider fan: 8 plans from unseeded noise wobble by ~0.03 m/s
+        assert client.wait(lambda: session.samples.value == 64, 20)
         for preset, spec in (("slower", "minimize:vx"), ("faster", faster_spec)):  # the page opens on faster
             n = len(client.line_segments("/session/plans"))
             client.set_gui("Preset", preset)
@@ -91,16 +93,25 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
             assert session.view.hold_vx.value == (SCENE_VX in agent.held_dims)
             assert session.worker.wait_idle(60)
             planned[preset] = float(session.last_plan.plans[0, :, :, 5].mean())
-        # measured at the world's defaults (5 DDIM steps): 0.56 against 0.51 m/s (a flipped sign: below)
-        assert planned["faster"] > planned["slower"] + 0.03, planned
+        # measured on the page's fast planner (2 DDIM steps, 64 plans): 0.653 against 0.624 m/s from the
+        # standing start (a flipped sign gives the reverse; closed loop it compounds: 1.81 against 0.98 m/s)
+        assert planned["faster"] > planned["slower"] + 0.015, planned
+        client.set_gui("Samples", defaults.samples)
+        assert client.wait(lambda: session.samples.value == defaults.samples, 20)
 
         client.set_gui("Preset", "faster")
         assert client.wait(lambda: session.goal_spec() == faster_spec, 20) and session.worker.wait_idle(60)
         client.press("Run")
+        assert client.wait(lambda: session.running or session.env_step > 0, 30), "Run did not start"
         assert client.wait(lambda: session.env_step >= 150 or not session.running, 120)
         client.press("Pause")
         assert client.wait(lambda: not session.running and session.recording.last_rollout_path is not None, 30)
         assert session.view.x > 0.2, f"the hopper moved only {session.view.x:.2f} m in {session.env_step} steps"
+        # lockstep, as evaluate: a replan every replan_every steps, each followed from the step it was
+        # planned at, whatever the planner's speed (before, the page ran on plans 60-200 steps old)
+        steps = session.rollouts[-1].plan_steps
+        assert len(steps) >= 140 // agent.replan_every, steps
+        assert set(np.diff(steps)) == {agent.replan_every}, steps
         assert client.wait(lambda: (client.position("/hopper/torso_geom") or (0,))[0] > 0.1, 10)
         assert session.recording.last_rollout_path.stat().st_size > 0
 

@@ -213,6 +213,10 @@ def test_bad_input_gets_a_notification_and_the_server_keeps_serving(app):
         assert client.wait(lambda: gr.target_of(session.view.rows, session.dims) == (2.0, 4.0), 20)
         assert session.worker.wait_idle(120) and session.last_plan is not None
         assert client.closed_reason is None
+        # the server's own account (printed when it stops) counts every error this tab was shown
+        assert client.wait(lambda: session.errors_shown == sum(t == "Error" for t, _ in client.notifications()), 20)
+        served = dict(part.rsplit(" ", 1) for part in app.summary().split(", "))
+        assert session.errors_shown >= len(bad_specs) + 2 and int(served["errors shown"]) >= session.errors_shown
     finally:
         client.close()
 

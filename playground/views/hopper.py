@@ -68,6 +68,11 @@ def slider_weights(goal: str) -> HopperWeights:
 
 HOPPER_PRESETS: dict[str, HopperWeights] = {n: slider_weights(s.goal) for n, s in HOPPER_SCENARIOS.items()}
 """The sliders of each preset: the scenarios of `evaluate --scene hopper`."""
+PAGE_STEPS = 2
+"""DDIM steps per replan in the page, on the hopper's fast planner (`hopper-fast`): at the world's
+5 a replan took ~50 ms in the page, every 2 env steps (16 ms of sim time), so the robot ran at
+0.2x real time; headless, 2 steps move every goal as 5 do (docs/playground.md, "The hopper
+scene")."""
 BODY_RGB = (204, 153, 102)
 DENOISE_LIFT = 1.2
 """Metres above the guided torso paths at which the scrubber draws the unguided ones."""
@@ -127,7 +132,7 @@ class HopperView:
         cam.up, cam.position, cam.look_at = (0.0, 0.0, 1.0), (0.5, -4.0, 1.4), (0.0, 0.0, 0.8)
 
     def sampler_defaults(self) -> SamplerSettings:
-        return replace(self.world.sampler_defaults(), samples=16)  # the page's 16 plans, as before
+        return replace(self.world.sampler_defaults(), steps=PAGE_STEPS)
 
     # -- GUI -----------------------------------------------------------------------------------
     def build_goal_controls(self) -> None:
@@ -342,8 +347,7 @@ class HopperView:
         return legend(plans_and_energy(plan)[1], unguided, what="torso paths")
 
     def draw_state(self, terminated: bool) -> None:
-        if self.session.env_step % 2 == 0 or terminated:
-            self._draw_body()
+        self._draw_body()  # as often as the session's frame rate
 
     def plot(self, t: np.ndarray) -> None:
         state = self.session.state

@@ -355,13 +355,12 @@ class MazeView(MazeGoalPanel):
         return legend(plans_and_energy(plan)[1], unguided)
 
     def draw_state(self, terminated: bool) -> None:
-        """The agent where it is; its trail every 3rd step."""
+        """The agent where it is and its trail (as often as the session's frame rate)."""
         s = self.session
         self.agent.position = (*s.state[:2], 0.0)
-        if s.env_step % 3 == 0:
-            with self.lock:
-                hist = np.array(s.history)
-            self._draw_trail(hist)
+        with self.lock:
+            hist = np.array(s.history)
+        self._draw_trail(hist)
 
     def _draw_trail(self, hist: np.ndarray) -> None:
         if len(hist) < 2:

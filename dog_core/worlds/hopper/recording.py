@@ -43,7 +43,10 @@ class HopperRecordingView:
 
         x = self._advance_x(episode, float(state[VX]))
         segs = self.poser.segments(x, state)
-        rec.log(f"world/{episode}/body", rr.LineStrips3D(list(segs), radii=self.poser.radii, colors=[(204, 153, 102)]))
+        rec.log(
+            f"world/{episode}/body",
+            rr.LineStrips3D(np.ascontiguousarray(segs, np.float32), radii=self.poser.radii, colors=[(204, 153, 102)]),
+        )
         rec.log(f"speed/{episode}", rr.Scalars(float(state[VX])))
         rec.log(f"height/{episode}", rr.Scalars(float(state[Z])))
 
@@ -54,10 +57,12 @@ class HopperRecordingView:
         x = integrate_x(np.full(len(plans), x0), plans[..., VX], self.dt)
         torso = np.stack([x, np.zeros_like(x), plans[..., Z]], axis=-1).astype(np.float32)
         ghosts = self.poser.plan_segments(x0, plans[chosen], self.dt)
-        rec.log(f"world/{episode}/plans", rr.LineStrips3D(list(torso), radii=0.004, colors=energy_colors(energy)))
+        rec.log(f"world/{episode}/plans", rr.LineStrips3D(torso, radii=0.004, colors=energy_colors(energy)))
         rec.log(
             f"world/{episode}/ghosts",
-            rr.LineStrips3D(list(ghosts.reshape(-1, 2, 3)), radii=0.01, colors=[(255, 255, 255, 90)]),
+            rr.LineStrips3D(
+                np.ascontiguousarray(ghosts.reshape(-1, 2, 3), np.float32), radii=0.01, colors=[(255, 255, 255, 90)]
+            ),
         )
 
     def new_episode(self, episode: str) -> None:

@@ -36,6 +36,7 @@ HOPPER = Scene(
     predict="x0",
     diffusion_steps=100,
     train_steps=(16_000, 10_000),
+    fast_checkpoint="hopper-fast",
 )
 """Locomotion plans look 32 env steps (0.26 s, about one hop) ahead at every env step; the
 executor is inverse dynamics over T_a = 4 steps and is handed the plan state 4 steps ahead

@@ -75,7 +75,10 @@ class MazeRecordingView:
 
         xy = np.asarray(plans[..., :2], np.float32)
         strips = np.concatenate([xy, np.full((*xy.shape[:2], 1), WORLD_Z + 0.02, np.float32)], axis=-1)
-        rec.log(f"world/{episode}/plans", rr.LineStrips3D(list(strips), radii=0.006, colors=energy_colors(energy)))
+        rec.log(
+            f"world/{episode}/plans",
+            rr.LineStrips3D(np.ascontiguousarray(strips, np.float32), radii=0.006, colors=energy_colors(energy)),
+        )
         rec.log(
             f"world/{episode}/chosen",
             rr.LineStrips3D([strips[chosen] + np.float32([0, 0, 0.005])], radii=0.02, colors=[(255, 255, 255)]),
