@@ -92,9 +92,7 @@ class SoakClient(ViserTestClient):
                         with self._lock:
                             self.gui.pop(m["uuid"], None)
                             self.gui[m["uuid"]] = m
-                    elif kind in ("LineSegmentsMessage", "SceneNodeUpdateMessage") and name.startswith(
-                        "/session/plans"
-                    ):
+                    elif kind in ("LineSegmentsMessage", "SceneNodeUpdateMessage") and name == "/session/plans":
                         self.fans += 1
                     elif kind == "NotificationShowMessage":
                         self.titles[m["props"]["title"]] += 1

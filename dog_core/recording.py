@@ -110,6 +110,30 @@ def _check_writable(path: Path) -> None:
         raise RecordingError(f"cannot record to {path}: not writable")
 
 
+IDLE_STREAMS_KEPT = 16
+"""Closed recorders' rerun streams kept for the next recorders (more than the playground has open)."""
+_idle_streams: list = []
+_idle_lock = threading.Lock()
+
+
+def _take_stream():
+    """A rerun `RecordingStream` for a new file: an idle one if any, else a new one. Why reuse:
+    rerun 0.41 keeps what a stream logged after the stream is deleted (~2 MB per playground
+    rollout: a server making a file per Run grew 1 GB in ten minutes), while one stream moved to
+    file after file with `save` stays flat (docs/benchmarks.md, "Soak"). Files written by one
+    stream share its recording id, which only matters when a viewer opens two of them at once."""
+    with _idle_lock:
+        if _idle_streams:
+            return _idle_streams.pop()
+    return _rr().RecordingStream(APPLICATION_ID, send_properties=True)
+
+
+def _give_back_stream(rec) -> None:
+    with _idle_lock:
+        if len(_idle_streams) < IDLE_STREAMS_KEPT:
+            _idle_streams.append(rec)
+
+
 class RerunRecorder:
     """Writes episodes, replans and events of a scene to one `.rrd` file (thread-safe)."""
 
@@ -123,8 +147,12 @@ class RerunRecorder:
         dt: float,
         obstacles: Sequence[Shape] = (),
         recording_name: str | None = None,
+        blueprint: bool = True,
     ) -> None:
-        """`view`: the world's drawing (its `World.recorder` builds one); `dt`: seconds per env step."""
+        """`view`: the world's drawing (its `World.recorder` builds one); `dt`: seconds per env step;
+        `blueprint`: write the default layout into the file. The playground's per-rollout files go
+        without: rerun 0.41 keeps ~1.6 MB of every blueprint sent, one file per Run (the viewer then
+        lays the file out by its own heuristics)."""
         rr = _rr()
         self.path = Path(path)
         _check_writable(self.path)
@@ -132,9 +160,9 @@ class RerunRecorder:
         self.view, self.dt = view, float(dt)
         self.failed: str | None = None
         self._closed = False
-        self.rec = rr.RecordingStream(APPLICATION_ID, send_properties=True)
+        self.rec = _take_stream()
         try:
-            self.rec.save(str(self.path), default_blueprint=default_blueprint())
+            self.rec.save(str(self.path), default_blueprint=default_blueprint() if blueprint else None)
         except RuntimeError as e:
             raise RecordingError(f"cannot record to {self.path}: {e}") from None
         if recording_name:
@@ -268,7 +296,8 @@ class RerunRecorder:
         except RecordingError:
             pass
         if not self._closed and not self.failed:
-            self.rec.disconnect()
+            self.rec.disconnect()  # the file is complete; the stream serves the next recorder
+            _give_back_stream(self.rec)
         self._closed = True
 
     @property
@@ -277,7 +306,9 @@ class RerunRecorder:
         return self.failed is None and not self._closed
 
 
-def scene_recorder(path: str | Path, scene, view: RecordingView, checkpoint: str, recording_name: str, obstacles=()):
+def scene_recorder(
+    path: str | Path, scene, view: RecordingView, checkpoint: str, recording_name: str, obstacles=(), blueprint=True
+):
     """A recorder of `scene` (a `Scene`: its name and dt) drawn through the world's `view`."""
     return RerunRecorder(
         path,
@@ -287,4 +318,5 @@ def scene_recorder(path: str | Path, scene, view: RecordingView, checkpoint: str
         dt=scene.dt,
         recording_name=recording_name,
         obstacles=obstacles,
+        blueprint=blueprint,
     )

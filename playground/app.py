@@ -93,7 +93,7 @@ class Shared:
     planner: object
     executor: object
     plan_lock: threading.Lock
-    make_recorder: Callable[[Path, str], RerunRecorder]
+    make_recorder: Callable[..., RerunRecorder]
     """Opens a recorder of this world at a path, with a recording name."""
     rollouts_dir: Path
     recordings_dir: Path
@@ -149,8 +149,8 @@ class Playground:
             hint = TRAIN_HINT.format(scene=scene, dataset=world.scene.default_dataset_id, out=directory)
             planner, executor = load_models(directory, hint)
 
-            def make_recorder(path: Path, name: str, world=world, planner=planner) -> RerunRecorder:
-                return world.recorder(path, planner.checkpoint_id, name)
+            def make_recorder(path: Path, name: str, blueprint=True, world=world, planner=planner) -> RerunRecorder:
+                return world.recorder(path, planner.checkpoint_id, name, blueprint=blueprint)
 
             shared = self._models[scene] = Shared(
                 world=world,

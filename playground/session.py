@@ -5,8 +5,9 @@ worker calls `agent.plan` then `agent.follow` (so the viser callback threads nev
 newer request supersedes a pending one), and the rollout thread calls `agent.act` and steps a
 1-episode batch of the world at up to real time (one env step per env dt). When the agent says a
 replan is due, the rollout waits for it (lockstep, as `evaluate`'s loop): the robot never runs on a
-plan older than its replan interval, it slows down instead and the status line says so. Everything that differs between worlds (the goal controls, what is drawn,
-why a rollout stops) is the session's view (playground/views), chosen by `world.draw.view`.
+plan older than its replan interval, it slows down instead and the status line says so.
+Everything that differs between worlds (the goal controls, what is drawn, why a rollout stops)
+is the session's view (playground/views), chosen by `world.draw.view`.
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ class SessionRecording:
     def __init__(
         self,
         tab: int,
-        make_recorder: Callable[[Path, str], RerunRecorder],
+        make_recorder: Callable[..., RerunRecorder],
         shared: RerunRecorder | None,
         rollouts_dir: Path,
         recordings_dir: Path,
@@ -73,10 +73,10 @@ class SessionRecording:
                 rec.failed = rec.failed or f"recording to {rec.path} stopped: {e}"
                 self._on_error(rec.failed)
 
-    def _open(self, path: Path, name: str) -> RerunRecorder | None:
+    def _open(self, path: Path, name: str, blueprint: bool = True) -> RerunRecorder | None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            return self._make(path, name)
+            return self._make(path, name, blueprint=blueprint)
         except (DogError, OSError) as e:
             self._on_error(f"not recording: {e}")
             return None
@@ -117,7 +117,7 @@ class SessionRecording:
         """Open this rollout's own file and log where it starts from and the plan in force."""
         self._rollouts += 1
         path = self.rollouts_dir / f"{timestamp()}_tab{self.tab}_{self._rollouts:03d}.rrd"
-        rec = self._open(path, f"rollout {self._rollouts} (tab {self.tab})")
+        rec = self._open(path, f"rollout {self._rollouts} (tab {self.tab})", blueprint=False)  # one per Run
         with self._lock:
             self._rollout = rec
         if rec is not None:

@@ -188,3 +188,38 @@ def _default_sigint() -> None:
     """A background job's children start with SIGINT ignored (and then Python never raises
     KeyboardInterrupt): restore the default so the child sees Ctrl-C as a user's terminal sends it."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def resident_mb() -> float:
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) / 1024 for line in f if line.startswith("VmRSS:"))
+
+
+def test_one_file_per_rollout_keeps_memory_flat_and_each_file_whole(tmp_path):
+    """The playground writes a file per Run. rerun 0.41 kept what every stream (and every default
+    blueprint) logged after it closed, ~2-3 MB a file: a busy server grew 1 GB in ten minutes."""
+    world = get_world(SCENE.name)
+    plans = np.random.default_rng(0).random((64, 64, 4)).astype(np.float32)
+
+    def one_rollout(k: int):
+        rec = world.recorder(tmp_path / f"r{k}.rrd", "test", f"rollout {k}", blueprint=False)
+        rec.new_trail("rollout")
+        for t in range(60):
+            rec.log_step("rollout", t, plans[0, t] + k, None, {"total": 1.0})
+        for t in range(0, 60, 12):
+            rec.log_replan("rollout", t, plans, plans[:, 0, 0], 0, "reach:x=1,y=1", "s", 1.0)
+        rec.close()
+
+    for k in range(5):  # warm-up: the pool, rerun's threads
+        one_rollout(k)
+    before = resident_mb()
+    for k in range(5, 45):
+        one_rollout(k)
+    grown = resident_mb() - before
+    assert grown < 30, f"40 rollout files grew the process by {grown:.0f} MB"  # before the fix: 80-120
+    for k in (5, 44):  # each file holds its own rollout and the static world, whole
+        rows, static, chunks = read_rrd(tmp_path / f"r{k}.rrd")
+        assert static["/world/walls"] and rows["/world/rollout/agent"] == 60 and rows["/world/rollout/plans"] == 5
+        assert column_values(chunks["/world/rollout/agent"], "Points3D:positions")[0][0] == pytest.approx(
+            plans[0, 0, 0] + k
+        )

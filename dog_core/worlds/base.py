@@ -165,9 +165,10 @@ class World(Protocol):
         """The world's figure of evaluated scenarios (`EvaluationResult`s)."""
 
     def recorder(
-        self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=()
+        self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=(), blueprint=True
     ) -> RerunRecorder:
-        """A recorder of this scene writing to `path` (solid `obstacles`: shapes, logged at the start)."""
+        """A recorder of this scene writing to `path` (solid `obstacles`: shapes, logged at the start;
+        `blueprint`: the default viewer layout in the file, `RerunRecorder`)."""
 
     def generate(self, config: Any, progress: bool) -> None:
         """Write the scene's offline dataset(s) as the `generate` command's config asks, printing

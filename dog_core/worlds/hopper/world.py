@@ -119,12 +119,14 @@ class HopperWorld:
     def plot(self, results: list, path: str) -> None:
         plot_hopper(results, path)
 
-    def recorder(self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=()):
+    def recorder(
+        self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=(), blueprint=True
+    ):
         from dog_core.recording import scene_recorder
         from dog_core.worlds.hopper.recording import HopperRecordingView
 
         view = HopperRecordingView(self.make_env().unwrapped.model, self.scene.dt)
-        return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles)
+        return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles, blueprint)
 
     def suite_cases(self, families: tuple[str, ...], per_family: int, seed: int) -> list:
         raise no_such(

@@ -136,12 +136,14 @@ class MazeWorld:
     def plot(self, results: list, path: str) -> None:
         plot_results(results, self.layout, path)
 
-    def recorder(self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=()):
+    def recorder(
+        self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=(), blueprint=True
+    ):
         from dog_core.recording import scene_recorder
         from dog_core.worlds.maze.recording import MazeRecordingView
 
         view = MazeRecordingView(PointMazeEnv(self.layout).model, self.layout.bounds, trail_every)
-        return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles)
+        return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles, blueprint)
 
     def suite_cases(self, families: tuple[str, ...], per_family: int, seed: int) -> list:
         """The generated held-out suite (`dog_core/worlds/maze/suite.py`) on this layout."""
