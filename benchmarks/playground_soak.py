@@ -14,12 +14,12 @@ and broken ones the page must refuse), Run / Pause / Step / Reset, an obstacle d
 switch and back. An action that the tab cannot do now (a control another scene lacks) is skipped.
 
 Every loop is bounded in count and time: each client stops at the deadline or after
-`MAX_ACTIONS`, each wait has a timeout, and the server gets 60 s to start and 30 s to stop.
+`MAX_ACTIONS`, each wait has a timeout, and the server gets 60 s to start and `STOP_S` to stop.
 Reported: actions sent, plan fans received by the clients, the server's own count of replans run
 and superseded (latest wins) and errors shown (its `served:` line at shutdown), the notifications
 the clients saw by title, the server's resident memory (after warm-up, at the end, peak), whether
-it stayed up (alive at the end, answering a new client), and the clients that lost their
-connection.
+it stayed up (alive at the end, answering a new client), whether it stopped on SIGINT within
+`STOP_S`, and the clients that lost their connection.
 """
 
 from __future__ import annotations
@@ -46,6 +46,8 @@ from viser_client import ViserTestClient, decode_frame, free_port  # noqa: E402
 
 MAX_ACTIONS = 100_000
 """A client's hard cap on actions, whatever the time."""
+STOP_S = 60.0
+"""How long the server gets to stop after SIGINT (it flushes every tab's files) before it is killed."""
 WARM_UP_S = 60.0
 """Memory is compared against the server's resident size this long after the clients start."""
 SPECS = (
@@ -200,15 +202,16 @@ def soak(clients: int, seconds: float, seed: int, scene: str) -> dict:
         for t in threads:
             t.join(timeout=30)
         alive = server.poll() is None
-        answers = False
+        answers = killed = False
         if alive:  # a new tab still gets a page
             probe = SoakClient(port)
             answers = probe.wait(lambda: any(m.get("props", {}).get("label") == "Run" for m in probe.snapshot()), 60)
             probe.close()
             server.send_signal(signal.SIGINT)
             try:
-                server.wait(timeout=30)
+                server.wait(timeout=STOP_S)
             except subprocess.TimeoutExpired:
+                killed = True
                 server.kill()
         reader.join(timeout=5)
     served = next((line for line in log if line.startswith("served:")), "")
@@ -227,6 +230,7 @@ def soak(clients: int, seconds: float, seed: int, scene: str) -> dict:
         "lost_connections": [r.get("lost") for r in results if r.get("lost")],
         "server": counts,
         "server_alive_at_end": alive,
+        "server_stopped_on_sigint": alive and not killed,
         "server_answered_new_client": answers,
         "rss_mb": {
             "start": float(rss[0]) if len(rss) else float("nan"),
@@ -246,16 +250,16 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--scene", default="maze2d-open")
     parser.add_argument("--json", default=None)
-    parser.add_argument("--tiny", action="store_true", help="2 clients for 15 s (the test suite's)")
+    parser.add_argument("--tiny", action="store_true", help="2 clients for 8 s (the test suite's)")
     args = parser.parse_args()
-    clients, seconds = (2, 15.0) if args.tiny else (args.clients, 60 * args.minutes)
+    clients, seconds = (2, 8.0) if args.tiny else (args.clients, 60 * args.minutes)
     r = soak(clients, seconds, args.seed, args.scene)
     mem = r["rss_mb"]
     growth = mem["end"] / mem["after_warm_up"] - 1
     print(f"{r['clients']} clients for {r['seconds']:.0f} s on {r['scene']}")
     print(f"actions sent: {sum(r['actions'].values())} {r['actions']} (skipped {r['skipped']})")
     print(f"plan fans received by the clients: {r['fans_received']}")
-    print(f"server: {r['server']}")
+    print(f"server (its `served:` line at shutdown): {r['server']}")
     print(f"notifications seen: {r['notifications']}")
     print(
         f"server memory (MB): start {mem['start']:.0f}, after warm-up {mem['after_warm_up']:.0f}, "
@@ -264,7 +268,7 @@ def main() -> None:
     print(
         f"server stayed up: {r['server_alive_at_end'] and r['server_answered_new_client']} "
         f"(alive {r['server_alive_at_end']}, answered a new client {r['server_answered_new_client']}); "
-        f"lost connections: {len(r['lost_connections'])}"
+        f"lost connections: {len(r['lost_connections'])}; stopped on SIGINT: {r['server_stopped_on_sigint']}"
     )
     if args.json:
         Path(args.json).write_text(json.dumps(r, indent=2))

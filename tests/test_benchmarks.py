@@ -97,3 +97,24 @@ def test_move_faraway_tiny_measures_plan_and_executed_speed(tmp_path):
         assert 0.0 <= m["torn_share"] <= 1.0 and m["path"] > 0
     # asked to move far, the plans it follows are faster than the unguided ones (3.4 against 4.2 m/s on 20 episodes)
     assert guided["plan_speed_velocities"] > unguided["plan_speed_velocities"] + 0.3
+
+
+def test_playground_realtime_tiny_runs_the_hopper_in_lockstep(tmp_path):
+    out = tmp_path / "realtime.json"
+    proc = _run_tiny("playground_realtime.py", out)
+    result = json.loads(out.read_text())
+    (row,) = result["rows"]
+    assert row["preset"] == "faster" and not row["fell"] and "| faster |" in proc.stdout
+    # every replan every `replan_every` steps: a run of N steps made about N / replan_every of them
+    assert row["env_steps"] > 20 and abs(row["replans"] - row["env_steps"] / result["replan_every"]) <= 2
+    assert 0 < row["real_time_factor"] <= 1.05 and 0 <= row["waiting_share"] < 1
+
+
+def test_playground_soak_tiny_stays_up_and_counts_what_it_served(tmp_path):
+    out = tmp_path / "soak.json"
+    proc = _run_tiny("playground_soak.py", out)
+    r = json.loads(out.read_text())
+    assert r["server_alive_at_end"] and r["server_answered_new_client"] and r["server_stopped_on_sigint"]
+    assert sum(r["actions"].values()) > 5 and r["fans_received"] > 0 and not r["lost_connections"]
+    assert r["server"]["sessions"] >= 2 and r["server"]["replans run"] > 0, r["server_log_tail"]
+    assert "server stayed up: True" in proc.stdout

@@ -47,7 +47,7 @@ class MazeWorld:
             action_dims=ACTION_DIMS,
             max_episode_steps=MAZE_EPISODE_STEPS[layout],
             default_dataset_id=f"dog/maze2d-{layout}-v0",
-            fast_checkpoint="maze2d-open-fast" if layout == "open" else None,
+            fast_checkpoint=f"maze2d-{layout}-fast",
             plan_horizon=PLAN_SHAPES[layout][0],
             plan_stride=PLAN_SHAPES[layout][1],
             executor_max_delta=PLAN_SHAPES[layout][1],
