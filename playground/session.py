@@ -27,6 +27,7 @@ from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from playground.denoising import DenoisingPanel
 from playground.keys import Keyboard
 from playground.latest_wins import LatestWins
+from playground.lockstep import Lockstep
 from playground.replay import ReplayPanel
 from playground.rollout_controls import SECONDS_X, RolloutControls
 from playground.sampler_panel import SamplerPanel
@@ -42,14 +43,10 @@ PLAN_FRAME_S = 0.1
 """While running, a new plan is drawn at most this often (each is still followed and recorded)."""
 PLOT_FRAME_S = 0.25
 """While running, the live plots are updated at most this often."""
-SLOWED_BELOW = 0.95
-"""The real-time factor under which the status line says the robot is slowed, and why."""
-PLAN_WAIT_S = 60.0
-"""How long a running robot waits for a due plan before the rollout stops with an error."""
 PLOT_COLORS = ["purple", "red", "orange", "green", "blue", "brown", "magenta", "olive"]
 
 
-class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
+class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPanel):
     """Everything one client sees and does; `view` holds what is particular to the world."""
 
     def __init__(self, client: viser.ClientHandle, shared, scenes: tuple[str, ...] = (), on_switch=None) -> None:
@@ -78,13 +75,7 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
         self._logged_obstacles: list = []
         self._seeds = np.random.default_rng()
         self._plan_line = "no plan yet"
-        self._rtf_mark: tuple[float, int, float] | None = None
-        self._wait_share = 0.0
-        self._rtf: float | None = None
-        self._waited_s = 0.0
-        """Wall seconds the rollout has spent waiting for due plans (the status line's "slowed")."""
-        self._planned = threading.Condition()
-        """Notified when a plan is followed or a planning job ends (what a waiting rollout waits for)."""
+        self._init_lockstep()
         self.worker = LatestWins(f"plan-{client.client_id}", on_error=self.show_error)
         self.recording = SessionRecording(
             client.client_id,
@@ -401,31 +392,6 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
         self.recording.event(self.env_step, f"{reason} in {self.sim_time:.2f} s")
         return reason
 
-    def _say_running(self) -> None:
-        """The robot's part of the status line while running: the step, the sim time, the
-        real-time factor (sim seconds per wall second, smoothed over the last few updates) and,
-        below real time, the share of the wall time spent waiting for plans."""
-        now, step, waited = time.perf_counter(), self.env_step, self._waited_s
-        mark, self._rtf_mark = self._rtf_mark, (now, step, waited)
-        if mark is not None and step > mark[1] and now > mark[0]:
-            rtf = (step - mark[1]) * self.dt / (now - mark[0])
-            wait = (waited - mark[2]) / (now - mark[0])
-            if self._rtf is None:
-                self._rtf, self._wait_share = rtf, wait
-            else:
-                self._rtf, self._wait_share = 0.7 * self._rtf + 0.3 * rtf, 0.7 * self._wait_share + 0.3 * wait
-        line = f"running: step {step}, {self.sim_time:.2f} s"
-        if self._rtf is not None:
-            line += f", {self._rtf:.2f}x real time"
-            if self._rtf < SLOWED_BELOW:
-                line += f" (slowed: {100 * self._wait_share:.0f}% of the time waiting for plans)"
-        self.status.say(robot=line)
-
-    @property
-    def real_time_factor(self) -> float | None:
-        """The status line's smoothed real-time factor while running (None before it is known)."""
-        return self._rtf
-
     def _advance(self, live=None) -> tuple[str, str] | None:
         """One env step of the closed loop; returns why the rollout stops here, if it does.
         `live()` says whether to keep waiting for a due plan (default: while running)."""
@@ -456,26 +422,6 @@ class Session(SamplerPanel, RolloutControls, DenoisingPanel, ReplayPanel):
             self._drawn_at["plot"] = now
             self._plot(energies)
         return self.view.stop(terminated) or self._arrived(agent)
-
-    def _await_plan(self, agent: Agent, t: int, live) -> bool:
-        """Lockstep with the planner, as `evaluate`'s loop: a replan due at step t is planned from
-        the state at t and followed from t before the step is taken, so the robot never runs on a
-        plan older than the world's replan interval (the page slows down instead, and says so).
-        Returns False if the rollout stopped, or the agent changed (Reset), while it waited."""
-        t0 = time.perf_counter()
-        self.request_plan()
-        deadline = t0 + PLAN_WAIT_S
-        while agent.replan_due(t):
-            if not live() or self.closed or self.agent is not agent:
-                return False
-            if time.perf_counter() > deadline:
-                raise DogError(f"no plan for step {t} after {PLAN_WAIT_S:.0f} s")
-            if not self.worker.busy:  # the job ended without following (superseded, or an error shown)
-                self.request_plan()
-            with self._planned:  # woken by the plan (not polled: polling took the planner's GIL)
-                self._planned.wait_for(lambda: not agent.replan_due(t) or not self.worker.busy, timeout=0.05)
-        self._waited_s += time.perf_counter() - t0
-        return True
 
     def _arrived(self, agent: Agent) -> tuple[str, str] | None:
         """The goal's own arrival test (`Goal.arrival`), as `evaluate` ends an episode: every
