@@ -66,6 +66,10 @@ class PlaygroundConfig:
             raise DogError(f"--port must be in 0..65535, got {self.port}")
 
 
+REFRAME_S = 1.0
+"""After a scene switch the camera is framed at once and again this many seconds later."""
+
+
 def default_threads() -> int:
     """One torch thread per core but one, which is left to the browser and the websocket. Why: torch's
     OpenMP threads spin between the many small ops of a plan, and on 2 cores a page on the same machine
@@ -216,7 +220,11 @@ class Playground:
             client.gui.reset()
             new, shared = self._open(client, old), old
             client.add_notification("Scene not switched", f"{scene}: {e}", auto_close_seconds=8.0, color="red")
-        view_for(shared.world).frame_camera(client.camera, shared.world)
+        frame = view_for(shared.world).frame_camera
+        frame(client.camera, shared.world)
+        # and again once the page has rebuilt its scene: the browser answered the first framing
+        # with the camera it still had (the hopper kept the maze's top-down view)
+        threading.Timer(REFRAME_S, lambda: new.closed or frame(client.camera, shared.world)).start()
         applied = new.apply_settings(kept)
         if applied:
             client.add_notification(
