@@ -23,13 +23,17 @@ PLAN_WAIT_S = 60.0
 
 class Lockstep:
     def _init_lockstep(self) -> None:
+        self._planned = threading.Condition()
+        """Notified when a plan is followed or a planning job ends (what a waiting rollout waits for)."""
+        self._restart_timing()
+
+    def _restart_timing(self) -> None:
+        """A new run: its own real-time factor and waiting time (the last run's stay readable until then)."""
         self._rtf_mark: tuple[float, int, float] | None = None
         self._rtf: float | None = None
         self._wait_share = 0.0
         self._waited_s = 0.0
         """Wall seconds the rollout has spent waiting for due plans (the status line's "slowed")."""
-        self._planned = threading.Condition()
-        """Notified when a plan is followed or a planning job ends (what a waiting rollout waits for)."""
 
     def _await_plan(self, agent: Agent, t: int, live) -> bool:
         """Lockstep with the planner, as `evaluate`'s loop: a replan due at step t is planned from
@@ -70,8 +74,3 @@ class Lockstep:
             if self._rtf < SLOWED_BELOW:
                 line += f" (slowed: {100 * self._wait_share:.0f}% of the time waiting for plans)"
         self.status.say(robot=line)
-
-    @property
-    def real_time_factor(self) -> float | None:
-        """The status line's smoothed real-time factor while running (None before it is known)."""
-        return self._rtf

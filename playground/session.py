@@ -167,8 +167,8 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
 
     def rollout_changed(self) -> None:
         """Run started or the rollout ended: Run and Pause enabled for what can be done now."""
-        if self.running:  # a new run: its own real-time factor (the last run's stays readable)
-            self._rtf_mark, self._rtf, self._waited_s = None, None, 0.0
+        if self.running:
+            self._restart_timing()
         self.run_button.disabled, self.pause_button.disabled = self.running, not self.running
         with self.lock:
             step, t = self.env_step, self.sim_time
