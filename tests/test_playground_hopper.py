@@ -111,7 +111,8 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
         # planned at, whatever the planner's speed (before, the page ran on plans 60-200 steps old)
         steps = session.rollouts[-1].plan_steps
         assert len(steps) >= 140 // agent.replan_every, steps
-        assert set(np.diff(steps)) == {agent.replan_every}, steps
+        # (steps[0] is the plan in force when Run was pressed; a replan at step 0 may follow it)
+        assert set(np.diff(steps[1:])) == {agent.replan_every}, steps
         assert client.wait(lambda: (client.position("/hopper/torso_geom") or (0,))[0] > 0.1, 10)
         assert session.recording.last_rollout_path.stat().st_size > 0
 
