@@ -16,6 +16,7 @@ against every `FAN_EVERY`-th (the playground's).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import socket
@@ -25,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import viser
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -68,6 +70,11 @@ def _fan(rng: np.random.Generator, v: Variant) -> tuple[np.ndarray, np.ndarray]:
     return seg.reshape(-1, 2, 3), cols.reshape(-1, 2, 3)
 
 
+PAINTED = "window.__dog.frames.some(f => f.plans && f.painted !== null)"
+PAINT_WAIT_MS = 15_000
+"""How long an update may take to be painted before it is counted as not drawn."""
+
+
 def measure(v: Variant, updates: int, browser) -> list[float]:
     """Arrival -> second animation frame (ms) for `updates` fan updates of one variant."""
     layout = get_layout("open")
@@ -99,6 +106,9 @@ def measure(v: Variant, updates: int, browser) -> list[float]:
             page.evaluate("window.__dog.frames = []")
             fan.points, fan.colors = _fan(rng, v)
             page.wait_for_timeout(1200)
+            # a loaded machine may paint later: wait for it (bounded), rather than drop the update
+            with contextlib.suppress(PlaywrightTimeout):
+                page.wait_for_function(PAINTED, timeout=PAINT_WAIT_MS)
             drawn = [f for f in page.evaluate("window.__dog.frames") if f["plans"] and f["painted"] is not None]
             if drawn:
                 out.append(drawn[0]["painted"] - drawn[0]["at"])

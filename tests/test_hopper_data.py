@@ -16,8 +16,10 @@ from dog_core.errors import DogError
 from dog_core.worlds.hopper.ars import ARSConfig, LinearPolicy, train
 from dog_core.worlds.hopper.datasets import (
     DEFAULT_POLICY_DIR,
+    GAIT_SEGMENT,
     LEVELS,
     SPEEDS_MAX_BIAS,
+    gait_share,
     load_behaviour,
     parse_levels,
     speed_bias,
@@ -39,7 +41,8 @@ def tiny(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("MINARI_DATASETS_PATH", str(base / "minari"))
         argv = ["generate", "--scene", "hopper", "--policy-out", str(policy_dir), "--seed", "0"]
-        argv += ["--ars-iterations", str(TINY_ITERATIONS), "--steps", str(TINY_STEPS), "--workers", "1", "--quiet"]
+        argv += ["--ars-iterations", str(TINY_ITERATIONS), "--tall-iterations", "2"]
+        argv += ["--steps", str(TINY_STEPS), "--workers", "1", "--quiet"]
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             rc = main(argv)
@@ -102,6 +105,50 @@ def test_a_raised_speed_reading_slows_the_shipped_expert_and_it_stays_up():
     assert vx_biased < 0.75 * vx_plain, (vx_plain, vx_biased)
 
 
+def test_a_share_of_zero_or_one_runs_exactly_one_policy_and_switches_mid_episode():
+    policy, _ = LinearPolicy.load(DEFAULT_POLICY_DIR / "expert")
+    tall, _ = LinearPolicy.load(DEFAULT_POLICY_DIR / "tall")
+    (w, b), (w2, b2) = policy.affine(), tall.affine()
+    runner = EpisodeRunner("Hopper-v5", 300)
+    plain, plain_tall = runner.run(w, b, seed=2), runner.run(w2, b2, seed=2)
+    zeros, ones = np.zeros(300), np.ones(300)
+    assert np.array_equal(runner.run(w, b, seed=2, other=(w2, b2, zeros)).observations, plain.observations)
+    assert np.array_equal(runner.run(w, b, seed=2, other=(w2, b2, ones)).observations, plain_tall.observations)
+    switch = np.r_[np.zeros(150), np.ones(150)]
+    mixed = runner.run(w, b, seed=2, other=(w2, b2, switch))
+    assert np.array_equal(mixed.observations[:151], plain.observations[:151])
+    assert not np.array_equal(mixed.observations[152:], plain.observations[152:])
+    with pytest.raises(DogError, match="policy share must be shaped"):
+        runner.run(w, b, seed=2, other=(w2, b2, np.ones(10)))
+
+
+def test_gait_share_switches_whole_segments_evenly():
+    share = gait_share(5, 1000)
+    assert set(np.unique(share)) <= {0.0, 1.0} and share.shape == (1000,)
+    assert (np.diff(share) != 0).sum() <= 1000 // GAIT_SEGMENT
+    assert np.all(np.diff(share)[np.arange(999) % GAIT_SEGMENT != GAIT_SEGMENT - 1] == 0)
+    shares = np.array([gait_share(s, 1000).mean() for s in range(200)])
+    assert 0.4 < shares.mean() < 0.6
+
+
+def test_the_shipped_tall_gait_runs_taller_than_the_expert_at_the_same_speed():
+    """The `gaits` level's premise: told the same raised speed, the tall fine-tuning keeps the
+    expert's speed and runs with a taller torso, and both stand (the expert alone ties height to
+    speed, docs/hopper.md)."""
+    expert, _ = LinearPolicy.load(DEFAULT_POLICY_DIR / "expert")
+    tall, meta = LinearPolicy.load(DEFAULT_POLICY_DIR / "tall")
+    assert meta["role"] == "tall" and np.array_equal(tall.obs_mean, expert.obs_mean)
+    runner = EpisodeRunner("Hopper-v5", 600)
+    gaits = {}
+    for name, p in (("expert", expert), ("tall", tall)):
+        w, b = p.affine()
+        ep = runner.run(w, b, seed=1, offsets=np.outer(np.full(600, 0.25), w[:, VX]))
+        assert ep.steps == 600, name
+        gaits[name] = (ep.observations[100:, VX].mean(), ep.observations[100:, 0].mean())
+    (vx_e, z_e), (vx_t, z_t) = gaits["expert"], gaits["tall"]
+    assert abs(vx_t - vx_e) < 0.2 and z_t > z_e + 0.03, gaits  # measured: 1.67 / 1.75 m/s, 1.428 / 1.480 m
+
+
 def test_policy_round_trips_through_safetensors_and_json(tiny, tmp_path):
     policy, meta = LinearPolicy.load(tiny["policy_dir"] / "expert")
     assert meta["role"] == "expert" and meta["evaluation"]["episodes"] == 10
@@ -124,10 +171,12 @@ def test_generate_writes_datasets_the_loader_reads(tiny, monkeypatch):
         data = load_offline_dataset(f"dog/hopper-{level}-v0")
         assert data.state_dim == 11 and data.actions[0].shape[1] == 3
         sizes[level] = data.num_steps
-    assert sizes["medium"] == sizes["expert"] == sizes["speeds"] == TINY_STEPS
+    assert sizes["medium"] == sizes["expert"] == sizes["speeds"] == sizes["gaits"] == TINY_STEPS
     assert sizes["medium-expert"] == 2 * TINY_STEPS
     behaviour = load_behaviour(tiny["policy_dir"])
     assert 0 < behaviour.medium_iteration < TINY_ITERATIONS
+    assert behaviour.tall is not None and behaviour.tall_meta["config"]["iterations"] == 2
+    assert np.array_equal(behaviour.tall.obs_std, behaviour.expert.obs_std)  # the fine-tuning keeps it
     # medium-replay is every training episode before the medium snapshot, replayed bit for bit
     assert sizes["medium-replay"] == behaviour.training["curve"][behaviour.medium_iteration - 1]["env_steps"]
     assert "warning" not in tiny["stdout"]
@@ -172,6 +221,12 @@ def test_bad_input_is_one_line_error(tiny, tmp_path, minari_root, capsys):
     assert "medium.json" in _error_line(capsys, argv)
     assert "no behaviour policy" in _error_line(capsys, base + ["--policy", str(tmp_path / "none")])
     assert "--episode-steps" in _error_line(capsys, argv + ["--episode-steps", "10"])
+    assert "--tall-iterations" in _error_line(capsys, argv + ["--tall-iterations", "3"])
+    (bad / "medium.json").write_bytes((tiny["policy_dir"] / "medium.json").read_bytes())
+    for p in bad.glob("tall.*"):
+        p.unlink()
+    gaits = ["generate", "--scene", "hopper", "--level", "gaits", "--steps", "100", "--quiet", "--policy", str(bad)]
+    assert "lacks tall.safetensors" in _error_line(capsys, gaits)
     assert "--level is not for maze2d-open" in _error_line(
         capsys, ["generate", "--scene", "maze2d-open", "--level", "expert"]
     )

@@ -24,13 +24,15 @@ class Generate(SceneFlags):
     episode_steps: int | None = None
     """mazes: the episode length the stream is cut into (default 1000)"""
     level: str | None = None
-    """hopper: medium, medium-replay, expert, medium-expert, speeds, a comma list, or all (default all)"""
+    """hopper: medium, medium-replay, expert, medium-expert, speeds, gaits, a comma list, or all (default all)"""
     policy: str | None = None
     """hopper: behaviour policy dir to record (default assets/policies/hopper)"""
     policy_out: str | None = None
     """hopper: train a new ARS behaviour policy (seeded by --seed) into this dir"""
     ars_iterations: int | None = None
     """hopper: ARS updates with --policy-out"""
+    tall_iterations: int | None = None
+    """hopper: ARS updates fine-tuning the expert into the tall gait with --policy-out"""
     workers: int | None = None
     """hopper: rollout processes (default: the CPU count, at most 8)"""
     quiet: bool = False

@@ -142,6 +142,16 @@ class RunningStat:
         return np.where(s < 1e-8, 1.0, s)
 
 
+class FrozenStat:
+    """A normalisation that stays put: a fine-tuning keeps its policy's, so the two blend linearly."""
+
+    def __init__(self, mean: np.ndarray, std: np.ndarray) -> None:
+        self.mean, self.std = mean.copy(), std.copy()
+
+    def merge(self, x: np.ndarray) -> None:
+        pass
+
+
 # --------------------------------------------------------------------------------------------------
 # Episodes
 
@@ -154,6 +164,18 @@ def evaluate(policy: LinearPolicy, pool: RolloutPool, seeds: Sequence[int], acti
 
 # --------------------------------------------------------------------------------------------------
 # Training
+
+
+@dataclass
+class Task:
+    """What ARS optimises, when it is not the env's own return: the job that runs an episode of the
+    affine policy (w, b) from a reset seed, and the score of that episode. Fine-tuning (`init`)
+    keeps `init`'s state normalisation, so the result blends linearly with it."""
+
+    job: Callable[[np.ndarray, np.ndarray, int], tuple]
+    """(w, b, reset seed) -> a `RolloutPool` job."""
+    score: Callable[[Episode], float]
+    init: LinearPolicy
 
 
 @dataclass(frozen=True)
@@ -249,9 +271,11 @@ def train(
     record: bool = False,
     evaluate_snapshots: bool = True,
     on_snapshot: Callable[[Snapshot], None] | None = None,
+    task: Task | None = None,
 ) -> ARSResult:
     """Run ARS V2-t. With `record`, keep every training episode (for medium-replay); with
-    `stop_at_iteration=k`, stop after k updates (replaying a run's start bit for bit)."""
+    `stop_at_iteration=k`, stop after k updates (replaying a run's start bit for bit); with `task`,
+    fine-tune `task.init` for `task.score` (its snapshots' evaluations are scores, not returns)."""
     rng = np.random.default_rng(config.seed)
     t0 = time.perf_counter()
     iterations = config.iterations if stop_at_iteration is None else min(stop_at_iteration, config.iterations)
@@ -259,7 +283,21 @@ def train(
         r = pool.runner
         d, a = r.obs_dim, r.act_dim
         weights = np.zeros((a, d))
-        stat = RunningStat(d)
+        stat: RunningStat | FrozenStat = RunningStat(d)
+        if task is not None:
+            if task.init.weights.shape != (a, d):
+                raise DogError(f"the policy to fine-tune is shaped {task.init.weights.shape}, the env needs {(a, d)}")
+            weights = task.init.weights.copy()
+            stat = FrozenStat(task.init.obs_mean, task.init.obs_std)
+
+        def job(w: np.ndarray, b: np.ndarray, seed: int) -> tuple:
+            return (w, b, seed, 0.0) if task is None else task.job(w, b, seed)
+
+        def scores(episodes: list[Episode]) -> np.ndarray:
+            if task is None:
+                return np.array([e.ret - config.reward_shift * e.steps for e in episodes])
+            return np.array([task.score(e) for e in episodes])
+
         seeds_eval = eval_seeds(config.seed, config.eval_episodes)
         result = ARSResult(config=config, policy=_policy(weights, stat, r), snapshots=[])
         steps = 0
@@ -269,7 +307,9 @@ def train(
             result.policy = policy
             if not evaluate_snapshots:
                 return False
-            rets = [e.ret for e in evaluate(policy, pool, seeds_eval)]
+            w, b = policy.affine()
+            eps = pool.run([job(w, b, s) for s in seeds_eval])
+            rets = [e.ret for e in eps] if task is None else list(scores(eps))
             snap = Snapshot(it, policy, float(np.mean(rets)), float(np.std(rets)), steps)
             result.snapshots.append(snap)
             if on_snapshot is not None:
@@ -289,11 +329,11 @@ def train(
                     for sign in (1.0, -1.0):
                         w = (weights + sign * config.noise * deltas[k]) / std
                         # same reset seed for a direction's two sides: a fairer comparison of the pair
-                        jobs.append((w, -(w @ stat.mean), int(seeds[k]), 0.0))
+                        jobs.append(job(w, -(w @ stat.mean), int(seeds[k])))
                 episodes = pool.run(jobs)
                 rets = np.array([e.ret for e in episodes]).reshape(config.directions, 2)
                 lens = np.array([e.steps for e in episodes]).reshape(config.directions, 2)
-                shifted = rets - config.reward_shift * lens
+                shifted = scores(episodes).reshape(config.directions, 2)
                 top = np.argsort(-shifted.max(axis=1), kind="stable")[: config.top_directions]
                 sel = shifted[top]
                 sigma = float(sel.std())

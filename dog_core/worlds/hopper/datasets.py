@@ -22,6 +22,9 @@ downloaded here, so this module does the same with ARS (`dog_core.worlds.hopper.
   hopper's scenarios are trained on it. The medium half of `medium-expert` falls after ~320
   steps, and a model of it falls with it; a model of `expert` alone stands but has one gait, and
   guidance towards another felled it in every episode (docs/hopper.md).
+- `gaits` (not one of D4RL's): `speeds` with a second gait, the expert fine-tuned to run taller at
+  the same speeds (`dog_core.worlds.hopper.gaits`); each episode switches between the two policies
+  every 250 steps, so height varies apart from speed. The hopper's scenarios are trained on it.
 
 Episodes start from `env.reset(seed=...)` with seeds from `--seed`, end when Hopper falls (a
 termination) or after 1000 steps (a truncation); the last episode of `medium` and `expert` is
@@ -48,13 +51,15 @@ from dog_core.worlds.hopper.env import VX
 from dog_core.worlds.hopper.rollouts import Episode, RolloutPool
 
 ENV_ID = "Hopper-v5"
-LEVELS = ("medium", "medium-replay", "expert", "medium-expert", "speeds")
+LEVELS = ("medium", "medium-replay", "expert", "medium-expert", "speeds", "gaits")
 DEFAULT_POLICY_DIR = ASSETS / "policies" / "hopper"
 MEDIUM_FRACTION = 1 / 3
 SPEEDS_MAX_BIAS = 1.0
 """m/s: the largest bias on the expert's forward-speed reading in `speeds` (1.0: ~0.6 m/s)."""
 SPEEDS_SEGMENT = 200
 """Env steps over which the bias ramps from one drawn value to the next."""
+GAIT_SEGMENT = 250
+"""Env steps between the `gaits` level's draws of which policy runs (expert or tall, evenly)."""
 """Hopper-v5's observation index of the torso's forward velocity."""
 # D4RL's reference returns for Hopper (random, expert), so normalised scores compare with D4RL's
 D4RL_REF_MIN_SCORE = -20.272305
@@ -95,6 +100,9 @@ class Behaviour:
     medium_meta: dict
     training: dict
     """ARS config, curve, every evaluated snapshot, the medium iteration and timings."""
+    tall: LinearPolicy | None = None
+    """The expert fine-tuned for a taller gait (`gaits`), where the policy dir holds one."""
+    tall_meta: dict | None = None
 
     @property
     def medium_iteration(self) -> int:
@@ -191,7 +199,8 @@ def load_behaviour(directory: str | Path) -> Behaviour:
     if not isinstance(medium_meta.get("iteration"), int):
         raise DogError(f"{d / 'medium.json'} does not say at which iteration it was taken")
     config_from_dict(training["config"])  # validates it
-    return Behaviour(expert, medium, expert_meta, medium_meta, training)
+    tall, tall_meta = LinearPolicy.load(d / "tall") if (d / "tall.json").exists() else (None, None)
+    return Behaviour(expert, medium, expert_meta, medium_meta, training, tall, tall_meta)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -208,6 +217,12 @@ def speed_bias(seed: int, steps: int, max_bias: float = SPEEDS_MAX_BIAS, segment
     return knots[k] + (knots[k + 1] - knots[k]) * f
 
 
+def gait_share(seed: int, steps: int, segment: int = GAIT_SEGMENT) -> np.ndarray:
+    """[steps] 0 (expert) or 1 (tall) per step of a `gaits` episode: a fair draw every `segment` steps."""
+    draws = np.random.default_rng([int(seed), 12]).integers(0, 2, size=steps // segment + 1)
+    return np.repeat(draws.astype(np.float64), segment)[:steps]
+
+
 def record(
     policy: LinearPolicy,
     pool: RolloutPool,
@@ -217,9 +232,11 @@ def record(
     progress: bool = True,
     desc: str = "record",
     speed_biased: bool = False,
+    second: LinearPolicy | None = None,
 ) -> list[Episode]:
     """Episodes of `policy` until exactly `steps` steps (the last one cut, as a truncation); with
-    `speed_biased`, each episode sees its own `speed_bias` added to its forward-speed reading."""
+    `speed_biased`, each episode sees its own `speed_bias` added to its forward-speed reading; with
+    `second`, each episode switches between the two policies as its `gait_share` draws."""
     rng = np.random.default_rng(seed)
     w, b = policy.affine()
     episodes: list[Episode] = []
@@ -227,6 +244,12 @@ def record(
     t_max = pool.runner.max_episode_steps
 
     def job(s: int) -> tuple:
+        if second is not None:
+            w2, b2 = second.affine()
+            share = gait_share(s, t_max)
+            w_vx = (1 - share)[:, None] * w[:, VX] + share[:, None] * w2[:, VX]  # the running policy's
+            offsets = speed_bias(s, t_max)[:, None] * w_vx if speed_biased else None
+            return (w, b, s, action_noise, offsets, (w2, b2, share))
         if not speed_biased:
             return (w, b, s, action_noise)
         return (w, b, s, action_noise, np.outer(speed_bias(s, t_max), w[:, VX]))  # W (obs + delta e_vx)
@@ -397,8 +420,17 @@ def generate(
                 notes = [] if same else ["warning: the replayed run did not end at the saved medium weights"]
                 return eps, notes
             policy = behaviour.medium if level == "medium" else behaviour.expert
+            second = None
+            if level == "gaits":
+                second = behaviour.tall
+                if second is None:
+                    raise DogError(
+                        "the behaviour policy dir lacks tall.safetensors/.json, which `gaits` records; "
+                        "train one with `python -m dog_core generate --scene hopper --policy-out DIR`"
+                    )
             seed = np.random.default_rng([config.seed, LEVELS.index(level)]).integers(0, 2**31 - 1)
-            eps = record(policy, pool, config.steps, int(seed), config.action_noise, progress, level, level == "speeds")
+            biased = level in ("speeds", "gaits")
+            eps = record(policy, pool, config.steps, int(seed), config.action_noise, progress, level, biased, second)
             made[level] = eps
             return eps, []
 
@@ -419,6 +451,10 @@ def generate(
                     "speeds": (
                         f"{config.steps} steps of the expert policy seeing its forward speed raised by a bias "
                         f"ramping between draws from U[0, {SPEEDS_MAX_BIAS:g}] m/s every {SPEEDS_SEGMENT} steps"
+                    ),
+                    "gaits": (
+                        f"{config.steps} steps switching between the expert and its taller fine-tuning every "
+                        f"{GAIT_SEGMENT} steps, both seeing the `speeds` level's bias on their forward speed"
                     ),
                 }[level]
             noise = (

@@ -62,10 +62,19 @@ class EpisodeRunner:
         self.direct = direct and is_default_hopper_v5(self.env.unwrapped)
 
     def run(
-        self, w: np.ndarray, b: np.ndarray, seed: int, action_noise: float = 0.0, offsets: np.ndarray | None = None
+        self,
+        w: np.ndarray,
+        b: np.ndarray,
+        seed: int,
+        action_noise: float = 0.0,
+        offsets: np.ndarray | None = None,
+        other: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> Episode:
         """One episode of a = clip(w @ obs + b [+ N(0, action_noise)] [+ offsets[t]]) from reset
-        seed `seed`; `offsets` [max_episode_steps, A] is a per-step change of the policy's bias."""
+        seed `seed`; `offsets` [max_episode_steps, A] is a per-step change of the policy's bias.
+        `other` = (w2, b2, share [max_episode_steps]) mixes in a second affine policy: at step t the
+        action is (1 - share[t]) (w obs + b) + share[t] (w2 obs + b2), so a share of 0 or 1 switches
+        between the two policies mid-episode."""
         obs0, _ = self.env.reset(seed=int(seed))
         t_max = self.max_episode_steps
         noise = None
@@ -79,6 +88,13 @@ class EpisodeRunner:
         act = np.empty((t_max, self.act_dim), dtype=self.action_dtype)
         rew = np.empty(t_max)
         obs[0] = obs0
+        if other is not None:
+            w2, b2, share = other
+            if share.shape != (t_max,):
+                raise DogError(f"the policy share must be shaped {(t_max,)}, got {share.shape}")
+            keep = 1.0 - share  # a share of exactly 0 or 1 gives one policy's floats exactly
+            w = keep[:, None, None] * w[None] + share[:, None, None] * w2[None]  # [T, A, D]: each step's policy
+            b = keep[:, None] * b[None] + share[:, None] * b2[None]
         loop = self._loop_direct if self.direct else self._loop_gym
         t, terminated = loop(w, b, noise, obs, act, rew)
         term = np.zeros(t, dtype=bool)
@@ -89,8 +105,9 @@ class EpisodeRunner:
     def _loop_gym(self, w, b, noise, obs, act, rew) -> tuple[int, bool]:
         step = self.env.unwrapped.step
         lo, hi = self.action_low, self.action_high
+        per_step = w.ndim == 3
         for t in range(len(act)):
-            a = w @ obs[t] + b
+            a = w[t] @ obs[t] + b[t] if per_step else w @ obs[t] + b
             if noise is not None:
                 a += noise[t]
             np.clip(a, lo, hi, out=a)
@@ -107,8 +124,9 @@ class EpisodeRunner:
         u = self.env.unwrapped
         model, data, nstep, dt = u.model, u.data, u.frame_skip, u.dt
         lo, hi = self.action_low, self.action_high
+        per_step = w.ndim == 3
         for t in range(len(act)):
-            a = w @ obs[t] + b
+            a = w[t] @ obs[t] + b[t] if per_step else w @ obs[t] + b
             if noise is not None:
                 a += noise[t]
             np.clip(a, lo, hi, out=a)
@@ -153,7 +171,7 @@ class RolloutPool:
             )
 
     def run(self, jobs: Sequence[tuple]) -> list[Episode]:
-        """The episodes of `jobs` (w, b, reset seed, action noise[, action offsets]), in the order given."""
+        """The episodes of `jobs` (w, b, reset seed, action noise[, action offsets[, other policy]]), in order."""
         jobs = list(jobs)
         if self._pool is None or len(jobs) < 2:
             return [self.runner.run(*j) for j in jobs]

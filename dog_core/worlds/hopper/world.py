@@ -160,11 +160,14 @@ class HopperWorld:
             train_behaviour,
         )
         from dog_core.worlds.hopper.datasets import generate as generate_levels
+        from dog_core.worlds.hopper.gaits import TallGaitConfig, train_tall_gait
 
         if config.episode_steps is not None:
             raise no_such(self.scene.name, "--episode-steps", "an episode ends when it falls or after 1000 steps")
         if config.policy is not None and config.policy_out is not None:
             raise DogError("give --policy (use a trained policy) or --policy-out (train a new one), not both")
+        if config.tall_iterations is not None and config.policy_out is None:
+            raise DogError("--tall-iterations fine-tunes a new tall gait: give it with --policy-out")
         workers = config.workers if config.workers is not None else max(1, min(os.cpu_count() or 1, 8))
         defaults = HopperGenerateConfig()
         cfg = HopperGenerateConfig(
@@ -186,6 +189,11 @@ class HopperWorld:
                 f"trained ARS on Hopper-v5 (seed {ars.seed}): {t['env_steps']:,} env steps in {t['wall_s']:.0f} s "
                 f"({t['steps_per_s']:,.0f} steps/s, {workers} workers); wrote {config.policy_out}"
             )
+            tall_kwargs = {} if config.tall_iterations is None else {"iterations": config.tall_iterations}
+            tall_cfg = TallGaitConfig(workers=workers, **tall_kwargs)  # its own seed: the shipped one's
+            tall = train_tall_gait(behaviour.expert, tall_cfg, Path(config.policy_out) / "tall", progress=progress)
+            print(f"fine-tuned the expert into the tall gait in {tall['wall_s']:.0f} s: {tall['gaits']['tall']}")
+            behaviour = load_behaviour(config.policy_out)
         else:
             behaviour = load_behaviour(config.policy or DEFAULT_POLICY_DIR)
         for role, meta in (("expert", behaviour.expert_meta), ("medium", behaviour.medium_meta)):
