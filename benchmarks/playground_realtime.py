@@ -11,12 +11,14 @@ each preset: Reset, choose the preset, wait for the first plan, Run, and after `
 wall time (or a fall) Pause. Reported per preset: env steps, simulated seconds, the real-time
 factor (env steps per wall second over the world's control rate: simulated over wall seconds),
 the share of the wall time the rollout waited for due plans (the page runs in lockstep with its
-planner, as `evaluate` does), the replans' median latency, and how the run ended.
+planner, as `evaluate` does), the replans' median latency, how the run ended, and where the CPU
+went: the cores the server used, its CPU milliseconds per env step, and the cores the page used.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import sys
@@ -25,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -50,16 +53,19 @@ def run_preset(session, preset: str, seconds: float) -> dict:
         return planned(step, plan, *args, **kwargs)
 
     session.recording.replan = timed_replan
+    cpu0 = cpu_seconds()
     try:
         t0 = time.perf_counter()
         session.run()
         while session.running and time.perf_counter() - t0 < seconds:
             time.sleep(0.05)
         wall = time.perf_counter() - t0
+        cpu1 = cpu_seconds()
         session.stop_rollout("paused")
     finally:
         session.recording.replan = planned
     steps, sim = session.env_step, session.sim_time
+    server_cpu, page_cpu = cpu1[0] - cpu0[0], cpu1[1] - cpu0[1]
     return {
         "preset": preset,
         "wall_s": wall,
@@ -71,7 +77,23 @@ def run_preset(session, preset: str, seconds: float) -> dict:
         "replan_ms_p50": float(np.median(latencies)) if latencies else float("nan"),
         "ended": session._stop_reason,
         "fell": session._stop_reason == "fell",
+        "server_cores": server_cpu / wall,
+        "server_cpu_ms_per_step": 1000 * server_cpu / max(steps, 1),
+        "page_cores": page_cpu / wall,
     }
+
+
+def cpu_seconds() -> tuple[float, float]:
+    """CPU seconds used so far by this process (the server) and by its children (the browser,
+    which playwright starts under this process), user and system time together."""
+    me = psutil.Process()
+    t = me.cpu_times()
+    children = 0.0
+    for child in me.children(recursive=True):
+        with contextlib.suppress(psutil.Error):
+            c = child.cpu_times()
+            children += c.user + c.system
+    return t.user + t.system, children
 
 
 def measure(scene: str, presets: list[str], seconds: float, checkpoint: str | None, page: bool) -> dict:
@@ -141,12 +163,16 @@ def main() -> None:
         f"{result['scene']}, {result['settings']}, replan every {result['replan_every']}, "
         f"page {'open' if result['page_open'] else 'closed'}, {seconds:g} s per preset"
     )
-    print("| preset | env steps | sim s | real-time factor | waiting for plans | replans | replan p50 ms | ended |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(
+        "| preset | env steps | sim s | real-time factor | waiting for plans | replans | replan p50 ms | ended "
+        "| server cores | server CPU ms per step | page cores |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in result["rows"]:
         print(
             f"| {r['preset']} | {r['env_steps']} | {r['sim_s']:.1f} | {r['real_time_factor']:.2f} | "
-            f"{r['waiting_share']:.0%} | {r['replans']} | {r['replan_ms_p50']:.0f} | {r['ended']} |"
+            f"{r['waiting_share']:.0%} | {r['replans']} | {r['replan_ms_p50']:.0f} | {r['ended']} | "
+            f"{r['server_cores']:.2f} | {r['server_cpu_ms_per_step']:.1f} | {r['page_cores']:.2f} |"
         )
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))

@@ -108,6 +108,7 @@ def test_playground_realtime_tiny_runs_the_hopper_in_lockstep(tmp_path):
     # every replan every `replan_every` steps: a run of N steps made about N / replan_every of them
     assert row["env_steps"] > 20 and abs(row["replans"] - row["env_steps"] / result["replan_every"]) <= 2
     assert 0 < row["real_time_factor"] <= 1.05 and 0 <= row["waiting_share"] < 1
+    assert 0 < row["server_cores"] <= 2.5 and row["server_cpu_ms_per_step"] > 0 and row["page_cores"] >= 0
 
 
 def test_playground_soak_tiny_stays_up_and_counts_what_it_served(tmp_path):

@@ -116,3 +116,42 @@ def test_reach_in_a_maze_with_inner_walls_measures_the_way_round_them():
     # success is still the straight-line test
     states = np.array([[[6.2, 6.1, 0.0, 0.0]]])
     assert bool(grounded.satisfied(states)[0])
+
+
+def test_reach_in_a_maze_passes_over_plans_through_its_walls_and_leads_out_of_them():
+    """On D4RL's Large maze plans that cut through a wall pressed the ball into its corner for the
+    rest of the episode: the grounded reach excludes them when choosing which plan to follow, and
+    its field climbs inside a wall, so guidance pushes a plan step back out."""
+    import torch
+
+    from dog_core.goals import parse_goal
+    from dog_core.worlds.maze.geodesic import IN_WALL_SLOPE, WALL_CHECK_STEPS, maze_distance, reach_through_maze
+
+    medium = get_world("maze2d-medium").layout
+    dims = ("x", "y", "vx", "vy")
+    grounded = reach_through_maze(parse_goal("reach:x=6,y=6", dims), medium)
+
+    def plan(*points):
+        return torch.tensor([[[x, y, 0.0, 0.0] for x, y in points]])
+
+    # (4, 5) -> (6, 5): through the wall cell (5, 5) only between the two points
+    through = plan((4.0, 5.0), (6.0, 5.0))
+    around = plan((4.0, 5.0), (4.0, 6.0), (5.0, 6.0), (6.0, 6.0), (6.0, 5.0))  # by free cells
+    grazing = plan((4.0, 5.0), (4.45, 5.0))  # within the ball's radius of the wall, not in it
+    assert [medium.walls[5, 5], medium.walls[4, 6], medium.walls[5, 6], medium.walls[6, 6]] == [1, 0, 0, 0]
+    assert grounded.excludes(through).tolist() == [True]
+    assert grounded.excludes(around).tolist() == [False] and grounded.excludes(grazing).tolist() == [False]
+    assert not parse_goal("reach:x=6,y=6", dims).excludes(through).any()  # a straight-line reach excludes nothing
+    # only the plan's first WALL_CHECK_STEPS steps count: a crossing further on is replanned first
+    later = plan(*[(4.0, 5.0)] * (WALL_CHECK_STEPS + 1), (6.0, 5.0))
+    sooner = plan(*[(4.0, 5.0)] * WALL_CHECK_STEPS, (6.0, 5.0))
+    assert grounded.excludes(later).tolist() == [False] and grounded.excludes(sooner).tolist() == [True]
+    # inside the wall the field climbs IN_WALL_SLOPE metres per metre from the nearest free point:
+    # (5, 5.2) lies 0.4 m inside from (5, 5.6), where the ball fits beside the wall, and downhill is out (+y)
+    grid = maze_distance(medium.to_text(), medium.name)
+    field = grid.field(6.0, 6.0)
+    x, y = torch.tensor([5.0, 5.0], requires_grad=True), torch.tensor([5.2, 5.6], requires_grad=True)
+    inside, free = grid.lookup(field, x, y)
+    assert inside.item() == pytest.approx(free.item() + IN_WALL_SLOPE * 0.4, abs=0.02)
+    (gy,) = torch.autograd.grad(inside, y)
+    assert gy[0].item() < -0.9 * IN_WALL_SLOPE

@@ -113,14 +113,22 @@ class Reach(GoalTerm):
         self._idx = [_index(self.dims, d) for d in self.targets]
         self._val = torch.tensor(list(self.targets.values()), dtype=torch.float32)
         self._metric: Callable[[Tensor], Tensor] | None = None
+        self._blocked: Callable[[Tensor], Tensor] | None = None
 
-    def with_metric(self, metric: Callable[[Tensor], Tensor]) -> Reach:
+    def with_metric(
+        self, metric: Callable[[Tensor], Tensor], blocked: Callable[[Tensor], Tensor] | None = None
+    ) -> Reach:
         """This term measuring its distance with `metric` (the named dims' values [..., K] -> the
         distance to the targets [...]; a maze's distance through its corridors) instead of the
-        straight line. The success test stays the straight line within the tolerance."""
+        straight line, and, with `blocked` (the named dims' values [B, H, K] -> [B] bool), passing
+        over plans whose path the metric's world blocks (a maze's walls). The success test stays
+        the straight line within the tolerance."""
         term = copy.copy(self)
-        term._metric = metric
+        term._metric, term._blocked = metric, blocked
         return term
+
+    def excludes(self, traj: Tensor) -> Tensor | None:
+        return None if self._blocked is None else self._blocked(traj[..., self._idx])
 
     def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
         if self._metric is not None:

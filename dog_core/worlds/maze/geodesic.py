@@ -7,9 +7,14 @@ the target: on D4RL's Medium maze 15 of 100 episodes ended pinned there (docs/d4
 through the maze, every step along that corridor brings the plan closer. The field is computed
 once per target on a grid (Dijkstra over 16 neighbours, walls grown by the ball's radius) and read
 with bilinear interpolation, so its gradient reaches the plan like the straight line's did. Grid
-points inside a wall hold the distance of the nearest free point plus the way out, so a plan step
-pushed into a wall is pulled back out the way it went in. Only layouts with inner walls use it: on a floor without
-them, the straight line is the way.
+points inside a wall hold the distance of the nearest free point plus `IN_WALL_SLOPE` times the
+way out, so a plan step pushed into a wall is pulled back out the way it went in. Only layouts
+with inner walls use it: on a floor without them, the straight line is the way.
+
+The same grounding passes over plans whose next steps run through a wall when choosing which plan
+to follow (`crosses_walls`, over `WALL_CHECK_STEPS`): on D4RL's Large maze the planner offers plans
+that cut through a wall to the target's corridor; followed, they pressed the ball into the wall's
+corner for the rest of the episode (docs/d4rl.md).
 """
 
 from __future__ import annotations
@@ -26,6 +31,14 @@ from dog_core.worlds.maze.mjcf import PARTICLE_RADIUS
 
 RESOLUTION = 0.1
 """Metres between grid points."""
+IN_WALL_SLOPE = 1.0
+"""Metres of distance added per metre a point lies inside a wall (beyond the nearest free point's
+distance). Steeper pushed plans out of walls harder but arrived later and held the goal less,
+which cost the D4RL scores (docs/d4rl.md)."""
+WALL_CHECK_STEPS = 8
+"""Plan steps from the start whose path is checked for walls: the part the agent follows before
+it replans, with room to spare; a plan that cuts through a wall further on is replanned before it
+gets there (checking whole plans passed over nearly every plan on Large and chose worse ones)."""
 _STEPS = [(di, dj) for di in range(-2, 3) for dj in range(-2, 3) if (di, dj) != (0, 0) and math.gcd(di, dj) == 1]
 
 
@@ -69,6 +82,19 @@ class MazeDistance:
         self.xs = np.arange(x0, x1 + 1e-9, RESOLUTION)
         self.ys = np.arange(y0, y1 + 1e-9, RESOLUTION)
         self.free = np.array([[layout.is_free_point(x, y, PARTICLE_RADIUS) for y in self.ys] for x in self.xs])
+        self.walls = torch.from_numpy(np.asarray(layout.walls, dtype=bool))
+
+    def crosses_walls(self, xy: torch.Tensor) -> torch.Tensor:
+        """Whether each path [B, H, 2] enters a wall cell, at its points or between them (points a
+        quarter, half and three quarters of the way). The cells are not grown by the ball's
+        radius: a path that grazes a corner is not a path through the wall."""
+        xy = xy.detach()
+        between = [xy[:, :-1] + f * (xy[:, 1:] - xy[:, :-1]) for f in (0.25, 0.5, 0.75)]
+        path = torch.cat([xy, *between], dim=1)
+        rows, cols = self.walls.shape
+        i = torch.round(path[..., 0]).long().clamp(0, rows - 1)
+        j = torch.round(path[..., 1]).long().clamp(0, cols - 1)
+        return self.walls[i, j].any(dim=1)
 
     def field(self, tx: float, ty: float) -> torch.Tensor:
         """[nx, ny] the distance from each grid point to (tx, ty) through the free floor."""
@@ -91,7 +117,9 @@ class MazeDistance:
             gap = np.hypot(bx[k : k + 1024, None] - fx[None], by[k : k + 1024, None] - fy[None])
             near = gap.argmin(axis=1)
             rows = blocked[k : k + 1024]
-            dist[rows[:, 0], rows[:, 1]] = dist[free[near, 0], free[near, 1]] + gap[np.arange(len(rows)), near]
+            dist[rows[:, 0], rows[:, 1]] = (
+                dist[free[near, 0], free[near, 1]] + IN_WALL_SLOPE * gap[np.arange(len(rows)), near]
+            )
         return torch.from_numpy(dist.astype(np.float32))
 
     def lookup(self, field: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -143,7 +171,10 @@ def reach_through_maze(goal, layout: MazeLayout):
         keys = list(term.targets)
         ix, iy = keys.index("x"), keys.index("y")
         field = _target_field(text, layout.name, round(term.targets["x"], 3), round(term.targets["y"], 3))
-        return term.with_metric(lambda v: grid.lookup(field, v[..., ix], v[..., iy]))
+        return term.with_metric(
+            lambda v: grid.lookup(field, v[..., ix], v[..., iy]),
+            blocked=lambda v: grid.crosses_walls(v[:, : WALL_CHECK_STEPS + 1][..., [ix, iy]]),
+        )
 
     def goal_of(g: Goal) -> Goal:
         terms = [ground(t) for t in g.terms]
