@@ -69,16 +69,26 @@ def _ema(x: np.ndarray, steps: int) -> np.ndarray:
     return out
 
 
-def expert_speeds(expert: LinearPolicy, pool: RolloutPool, episodes: int = 2) -> np.ndarray:
-    """The expert's mean forward speed (past the start) under each of `CALIBRATION_BIASES`."""
-    w, b = expert.affine()
+def at_fixed_biases(
+    policy: LinearPolicy, pool: RolloutPool, biases, episodes: int, first_seed: int
+) -> list[tuple[float, float, int]]:
+    """Per vx-reading bias: the policy's mean speed and torso height past the start, and its falls,
+    over `episodes` episodes from reset seeds `first_seed`, `first_seed` + 1, ..."""
+    w, b = policy.affine()
     t_max = pool.runner.max_episode_steps
     out = []
-    for bias in CALIBRATION_BIASES:
+    for bias in biases:
         off = np.tile(bias * w[:, VX], (t_max, 1))
-        eps = pool.run([(w, b, 900 + k, 0.0, off) for k in range(episodes)])
-        out.append(float(np.mean([e.observations[100:, VX].mean() for e in eps])))
-    return np.array(out)
+        eps = pool.run([(w, b, first_seed + k, 0.0, off) for k in range(episodes)])
+        vx = float(np.mean([e.observations[100:, VX].mean() for e in eps]))
+        z = float(np.mean([e.observations[100:, Z].mean() for e in eps]))
+        out.append((vx, z, int(sum(e.steps < t_max for e in eps))))
+    return out
+
+
+def expert_speeds(expert: LinearPolicy, pool: RolloutPool, episodes: int = 2) -> np.ndarray:
+    """The expert's mean forward speed (past the start) under each of `CALIBRATION_BIASES`."""
+    return np.array([vx for vx, _, _ in at_fixed_biases(expert, pool, CALIBRATION_BIASES, episodes, 900)])
 
 
 def tall_gait_task(expert: LinearPolicy, targets: np.ndarray, config: TallGaitConfig, t_max: int) -> Task:
@@ -125,15 +135,6 @@ def train_tall_gait(expert: LinearPolicy, config: TallGaitConfig, out_stem: str 
 
 def measure_gait(policy: LinearPolicy, pool: RolloutPool, episodes: int = 4) -> dict:
     """Per vx-reading bias: the policy's mean speed and torso height past the start, and its falls."""
-    w, b = policy.affine()
-    t_max = pool.runner.max_episode_steps
-    out = {}
-    for bias in (0.0, 0.5, 1.0):
-        off = np.tile(bias * w[:, VX], (t_max, 1))
-        eps = pool.run([(w, b, 700 + k, 0.0, off) for k in range(episodes)])
-        out[f"bias {bias:g}"] = {
-            "vx": float(np.mean([e.observations[100:, VX].mean() for e in eps])),
-            "z": float(np.mean([e.observations[100:, Z].mean() for e in eps])),
-            "falls": int(sum(e.steps < t_max for e in eps)),
-        }
-    return out
+    biases = (0.0, 0.5, 1.0)
+    rows = at_fixed_biases(policy, pool, biases, episodes, 700)
+    return {f"bias {b:g}": {"vx": vx, "z": z, "falls": f} for b, (vx, z, f) in zip(biases, rows, strict=True)}
