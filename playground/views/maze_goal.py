@@ -7,6 +7,7 @@ widgets and the spec text in step with them and asks the session for a new plan.
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import replace
 
@@ -54,6 +55,9 @@ class MazeGoalPanel:
         self._param_handles: list = []  # one text box per row: the term's parameters, editable
         self._remove_buttons: list = []
         self._cards: list = []
+        self._cards_lock = threading.RLock()
+        """One rebuild of the cards at a time: two callbacks (a click and a key) rebuilding at once
+        entered the same viser folder from two threads, which viser refuses."""
         self.selected: int | None = None
         """Which obstacle (index among the enabled avoid rows) Delete removes: the one drawn or dragged last."""
 
@@ -115,39 +119,40 @@ class MazeGoalPanel:
     def _rebuild_term_rows(self) -> None:
         """One compact card per term: a folder named by the term, holding its weight slider (the
         term's declared bounds), its parameter box, an on/off checkbox and a remove button."""
-        for h in self._cards:
-            h.remove()
-        self._cards, self._term_handles, self._param_handles, self._remove_buttons = [], [], [], []
-        gui = self.client.gui
-        names = card_names(self.rows)
-        with self.terms_folder:
-            for k, (row, name) in enumerate(zip(self.rows, names)):
-                term = parse_term(row.spec, self.dims)
-                lo, hi = term.weight_bounds
-                with gui.add_folder(name) as card:
-                    weight = gui.add_slider(
-                        "weight",
-                        lo,
-                        hi,
-                        (hi - lo) / 100,
-                        min(max(row.weight, lo), hi),
-                        hint=f"this term's weight in the goal's energy ({lo:g} to {hi:g})",
-                    )
-                    params = gui.add_text(
-                        "params",
-                        initial_value=gr.params_of(row),
-                        hint=f"{row.kind}'s parameters in the goal language (docs/goals.md); Enter applies",
-                    )
-                    enabled = gui.add_checkbox("on", row.enabled, hint="include this term in the goal")
-                    remove = gui.add_button("remove", icon=viser.Icon.TRASH, color="gray", hint=f"delete {name}")
-                enabled.on_update(lambda ev, k=k: self._set_row(k, enabled=ev.target.value))
-                weight.on_update(lambda ev, k=k: self._set_row(k, weight=float(ev.target.value)))
-                params.on_update(lambda ev, k=k: self._set_params(k, ev.target.value))
-                remove.on_click(lambda _, k=k: self.remove_row(k))
-                self._cards.append(card)
-                self._term_handles += [enabled, weight]
-                self._param_handles.append(params)
-                self._remove_buttons.append(remove)
+        with self._cards_lock:
+            for h in self._cards:
+                h.remove()
+            self._cards, self._term_handles, self._param_handles, self._remove_buttons = [], [], [], []
+            gui = self.client.gui
+            names = card_names(self.rows)
+            with self.terms_folder:
+                for k, (row, name) in enumerate(zip(self.rows, names)):
+                    term = parse_term(row.spec, self.dims)
+                    lo, hi = term.weight_bounds
+                    with gui.add_folder(name) as card:
+                        weight = gui.add_slider(
+                            "weight",
+                            lo,
+                            hi,
+                            (hi - lo) / 100,
+                            min(max(row.weight, lo), hi),
+                            hint=f"this term's weight in the goal's energy ({lo:g} to {hi:g})",
+                        )
+                        params = gui.add_text(
+                            "params",
+                            initial_value=gr.params_of(row),
+                            hint=f"{row.kind}'s parameters in the goal language (docs/goals.md); Enter applies",
+                        )
+                        enabled = gui.add_checkbox("on", row.enabled, hint="include this term in the goal")
+                        remove = gui.add_button("remove", icon=viser.Icon.TRASH, color="gray", hint=f"delete {name}")
+                    enabled.on_update(lambda ev, k=k: self._set_row(k, enabled=ev.target.value))
+                    weight.on_update(lambda ev, k=k: self._set_row(k, weight=float(ev.target.value)))
+                    params.on_update(lambda ev, k=k: self._set_params(k, ev.target.value))
+                    remove.on_click(lambda _, k=k: self.remove_row(k))
+                    self._cards.append(card)
+                    self._term_handles += [enabled, weight]
+                    self._param_handles.append(params)
+                    self._remove_buttons.append(remove)
 
     def remove_selected(self) -> None:
         """Delete (the key): remove the selected obstacle, the one drawn or dragged last."""
