@@ -41,6 +41,14 @@ def _index(dims: tuple[str, ...], name: str) -> int:
     return dims.index(name)
 
 
+def path_points(xy: Tensor) -> Tensor:
+    """[B, H', K] a plan's points [B, H, K] and the points a quarter, half and three quarters of
+    the way between each two, so a test of the points is a test of the path (a plan whose
+    consecutive points lie either side of a thin wall crosses it)."""
+    between = [xy[:, :-1] + f * (xy[:, 1:] - xy[:, :-1]) for f in (0.25, 0.5, 0.75)]
+    return torch.cat([xy, *between], dim=1)
+
+
 @dataclass
 class GoalTerm(ABC):
     """Base: a named, weighted energy. Subclasses set `kind` and implement `energy`."""
@@ -338,10 +346,7 @@ class Avoid(GoalTerm):
     def excludes(self, traj: Tensor) -> Tensor:
         """Whether the plan's path enters the region: at its points or between them (a plan
         whose consecutive points lie either side of a thin wall crosses it)."""
-        xy = traj[..., self._idx]
-        between = [xy[:, :-1] + f * (xy[:, 1:] - xy[:, :-1]) for f in (0.25, 0.5, 0.75)]
-        path = torch.cat([xy, *between], dim=1)
-        return (self.signed_distance(path) < 0).any(dim=1)
+        return (self.signed_distance(path_points(traj[..., self._idx])) < 0).any(dim=1)
 
     def params_spec(self) -> str:
         extra = "" if self.form == "smooth" else f",form={self.form}"

@@ -243,9 +243,10 @@ def record(
     total = 0
     t_max = pool.runner.max_episode_steps
 
+    w2, b2 = second.affine() if second is not None else (None, None)
+
     def job(s: int) -> tuple:
         if second is not None:
-            w2, b2 = second.affine()
             share = gait_share(s, t_max)
             w_vx = (1 - share)[:, None] * w[:, VX] + share[:, None] * w2[:, VX]  # the running policy's
             offsets = speed_bias(s, t_max)[:, None] * w_vx if speed_biased else None

@@ -88,9 +88,9 @@ class MazeDistance:
         """Whether each path [B, H, 2] enters a wall cell, at its points or between them (points a
         quarter, half and three quarters of the way). The cells are not grown by the ball's
         radius: a path that grazes a corner is not a path through the wall."""
-        xy = xy.detach()
-        between = [xy[:, :-1] + f * (xy[:, 1:] - xy[:, :-1]) for f in (0.25, 0.5, 0.75)]
-        path = torch.cat([xy, *between], dim=1)
+        from dog_core.goals.terms import path_points
+
+        path = path_points(xy.detach())
         rows, cols = self.walls.shape
         i = torch.round(path[..., 0]).long().clamp(0, rows - 1)
         j = torch.round(path[..., 1]).long().clamp(0, cols - 1)
