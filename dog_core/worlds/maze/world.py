@@ -30,6 +30,14 @@ maze (Diffuser plans 128 / 256 / 384 env steps on U-Maze / Medium / Large). A st
 the network's cost against H = 128 at stride 2; the executor's T_a is the stride, so the next plan
 state is always in the range it was trained on."""
 
+GUIDE_SCALES: dict[str, float] = {"open": 0.2, "umaze": 0.4, "medium": 0.4, "large": 0.2}
+"""Per layout, the guidance scale of the world's sampler (the sigma^2 schedule's step at the run's
+start), one for every goal on that layout's model. The open maze's was chosen on its held-out
+suite's obstacle family (docs/goals.md); the D4RL layouts' on D4RL's protocol over seeds 100-199,
+which the published table (seeds 0-99) does not use: at 0.2 the U-Maze and Medium plans circled
+the goal instead of holding it, and Large, whose misses are arrivals, did best at 0.2
+(docs/d4rl.md)."""
+
 
 class MazeWorld:
     """A maze layout: the point mass, its walls, the D4RL-style data and the paper's nine scenarios."""
@@ -70,7 +78,9 @@ class MazeWorld:
         return PointMazeEnv(layout=self.layout, **kwargs)
 
     def sampler_defaults(self) -> SamplerSettings:
-        return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.2, guide_schedule="sigma2")
+        return SamplerSettings(
+            samples=8, method="ddim", steps=10, scale=GUIDE_SCALES[self.layout.name], guide_schedule="sigma2"
+        )
 
     def agent_defaults(self) -> AgentConfig:
         """Replan every 12 env steps; episodes of 400 steps, or the layout's D4RL length where longer;
