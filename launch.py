@@ -1,4 +1,5 @@
-"""Start the DOG playground: `python launch.py [--host 127.0.0.1] [--port 8080] [--scene S] [--record PATH.rrd] [--shadows]`.
+"""Start the DOG playground: `python launch.py [--host 127.0.0.1] [--port 8080] [--scene S] [--record PATH.rrd] [--shadows]
+[--llm-base-url URL --llm-model NAME]`.
 
 The flags are `playground.app.PlaygroundConfig`'s fields, parsed by tyro (each default written once there).
 """

@@ -10,12 +10,13 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import viser
 
 from dog_core.errors import DogError
+from dog_core.language import EndpointConfig
 from dog_core.models.executor import load_executor
 from dog_core.planning.planner import TRAIN_HINT, DiffusionPlanner
 from dog_core.recording import RerunRecorder
@@ -56,6 +57,19 @@ class PlaygroundConfig:
     shadows: bool = False
     """Let the default lights cast shadows. Off by default: a page rendered without a GPU (chromium
     falls back to software WebGL) spends ~60 ms more per frame on the shadow passes (docs/benchmarks.md)."""
+
+    llm_base_url: str | None = None
+    """The chat-completions endpoint the page's "Describe the goal" box sends sentences to (default:
+    $OPENAI_BASE_URL); the sentence goes nowhere else."""
+    llm_model: str | None = None
+    """The model name that endpoint serves (default: $OPENAI_MODEL)."""
+    llm_api_key_env: str = "OPENAI_API_KEY"
+    """The environment variable holding its API key (read by the server, never sent to the page)."""
+    llm_timeout: float = 60.0
+    """Seconds to wait for each answer."""
+
+    def language(self) -> EndpointConfig:
+        return EndpointConfig(self.llm_base_url, self.llm_model, self.llm_api_key_env, self.llm_timeout)
 
     def check(self) -> None:
         """A one-line DogError for a value no server can use (not `__post_init__`: tyro would catch
@@ -103,6 +117,8 @@ class Shared:
     recordings_dir: Path
     recorder: RerunRecorder | None = None
     """The server-wide `--record` file, if any."""
+    language: EndpointConfig = field(default_factory=EndpointConfig)
+    """The language model the "Describe the goal" box asks (`--llm-base-url`)."""
 
 
 class Playground:
@@ -164,6 +180,7 @@ class Playground:
                 make_recorder=make_recorder,
                 rollouts_dir=Path(config.rollouts_dir),
                 recordings_dir=Path(config.recordings_dir),
+                language=config.language(),
             )
             return shared
 

@@ -25,6 +25,7 @@ from dog_core.goals import Goal
 from dog_core.planning.agent import Agent, in_force_energies
 from dog_core.planning.guided import Plan, SamplerSettings, sample_plans
 from playground.denoising import DenoisingPanel
+from playground.goal_text import GoalTextPanel
 from playground.keys import Keyboard
 from playground.latest_wins import LatestWins
 from playground.lockstep import Lockstep
@@ -46,7 +47,7 @@ PLOT_FRAME_S = 0.25
 PLOT_COLORS = ["purple", "red", "orange", "green", "blue", "brown", "magenta", "olive"]
 
 
-class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPanel):
+class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPanel, GoalTextPanel):
     """Everything one client sees and does; `view` holds what is particular to the world."""
 
     def __init__(self, client: viser.ClientHandle, shared, scenes: tuple[str, ...] = (), on_switch=None) -> None:
@@ -115,6 +116,7 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
             )
             self.scene_choice.on_update(lambda _: self._switch_scene())
         view.build_goal_controls()
+        self._build_goal_text_panel()
         self._build_sampler_panel()
         with gui.add_folder("Run") as self.run_folder:
             self.run_button = gui.add_button("Run", icon=viser.Icon.PLAYER_PLAY, hint="run the robot in MuJoCo (space)")

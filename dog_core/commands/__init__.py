@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dog_core.commands import bench, evaluate, generate, rewards, sample, train
+from dog_core.commands import bench, evaluate, generate, goal, rewards, sample, train
 
 COMMANDS = {
     "generate": (generate.Generate, generate.run),
@@ -11,4 +11,5 @@ COMMANDS = {
     "evaluate": (evaluate.Evaluate, evaluate.run),
     "rewards": (rewards.Rewards, rewards.run),
     "bench": (bench.Bench, bench.run),
+    "goal": (goal.GoalFromText, goal.run),
 }

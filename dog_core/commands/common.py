@@ -27,6 +27,44 @@ class SceneFlags:
 
 
 @dataclass
+class LanguageFlags:
+    """Where the language model that turns --text into a goal is (`dog_core.language`)."""
+
+    text: str | None = None
+    """the goal in words, turned into a checked goal spec by a language model (in place of --goal)"""
+    base_url: str | None = None
+    """the chat-completions endpoint, e.g. http://127.0.0.1:8080/v1 (default: $OPENAI_BASE_URL)"""
+    model: str | None = None
+    """the model name the endpoint serves (default: $OPENAI_MODEL)"""
+    api_key_env: str = "OPENAI_API_KEY"
+    """the environment variable holding the API key (none needed for most local servers)"""
+    timeout: float = 60.0
+    """seconds to wait for each answer"""
+
+    def goal_from_text(self, world, obstacles: tuple[str, ...] = ()):
+        """The checked `TextGoal` for --text (a one-line error if the model cannot give one)."""
+        from dog_core.language import ChatClient, EndpointConfig, goal_from_text
+
+        client = ChatClient(EndpointConfig(self.base_url, self.model, self.api_key_env, self.timeout))
+        try:
+            return goal_from_text(self.text or "", world, client, obstacles)
+        finally:
+            client.close()
+
+    def text_goal(self, world, goal: str | None, obstacles: tuple[str, ...] = ()):
+        """(the goal spec to run, the `TextGoal` or None): --goal as given, or --text turned into one."""
+        if self.text is None:
+            return goal, None
+        if goal is not None:
+            raise DogError("--text and --goal exclude each other: give the goal in words or as a spec")
+        said = self.goal_from_text(world, obstacles)
+        print(
+            f"goal from text ({said.model}, {said.rounds} answer{'s' if said.rounds > 1 else ''}): {said.spec}  # {said.explanation}"
+        )
+        return said.spec, said
+
+
+@dataclass
 class SamplerFlags:
     """Sampler flags (`SamplerSettings`); None: the world's default."""
 

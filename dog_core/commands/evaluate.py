@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 import numpy as np
 import tyro
 
-from dog_core.commands.common import AgentFlags, SamplerFlags, SceneFlags, load_models, write_json
+from dog_core.commands.common import AgentFlags, LanguageFlags, SamplerFlags, SceneFlags, load_models, write_json
 from dog_core.errors import DogError
 from dog_core.worlds.base import Scenario, pick_scenarios
 from dog_core.worlds.registry import get_world, worlds
@@ -24,7 +24,7 @@ def _scenario_help() -> str:
 
 
 @dataclass
-class Evaluate(SceneFlags, SamplerFlags, AgentFlags):
+class Evaluate(SceneFlags, SamplerFlags, AgentFlags, LanguageFlags):
     """Run a world's scenarios (or --goal) as closed-loop episodes."""
 
     scenario: Annotated[str, tyro.conf.arg(help=_scenario_help())] = "all"
@@ -78,8 +78,13 @@ def run(args: Evaluate) -> int:
         return run_suite_command(args, world)
     if args.protocol is not None:
         return run_protocol_command(args, world)
-    if args.goal is not None or args.obstacle:
-        scenarios = [Scenario("custom", args.goal or "", tuple(args.obstacle), description="a custom goal")]
+    if args.text is not None and args.scenario != "all":
+        raise DogError("--text and --scenario exclude each other: --text runs its own 'custom' goal")
+    for spec in args.obstacle if args.text is not None else ():
+        world.check_goal("", (spec,))  # a bad obstacle is refused before the model is asked
+    goal, said = args.text_goal(world, args.goal, tuple(args.obstacle))
+    if goal is not None or args.obstacle:
+        scenarios = [Scenario("custom", goal or "", tuple(args.obstacle), description="a custom goal")]
     else:
         scenarios = pick_scenarios(world.scenarios(), args.scenario)
     available = [m for m in METHODS if m != "pd" or world.pd_controller() is not None]
@@ -145,7 +150,8 @@ def run(args: Evaluate) -> int:
             "agent": base.__dict__,  # each scenario's own agent settings are in its metrics
             "seed": args.seed,
             "scenarios": report,
-        },
+        }
+        | ({"goal_from_text": said.to_json()} if said is not None else {}),
     )
     try:
         if args.trajectories:
@@ -174,6 +180,7 @@ def run_protocol_command(args: Evaluate, world) -> int:
         flag
         for flag, v in (
             ("--goal", args.goal),
+            ("--text", args.text),
             ("--obstacle", args.obstacle),
             ("--start", args.start),
             ("--method", args.method),
@@ -224,9 +231,15 @@ def run_suite_command(args: Evaluate, world) -> int:
     """`evaluate --suite random`: every case one episode, with the world's default settings."""
     from dog_core.evaluation.suite import run_suite
 
-    if args.goal is not None or args.obstacle or args.scenario != "all" or args.start is not None:
+    if (
+        args.goal is not None
+        or args.text is not None
+        or args.obstacle
+        or args.scenario != "all"
+        or args.start is not None
+    ):
         raise DogError(
-            "--suite draws its own starts, goals and obstacles: give no --goal, --obstacle, --start or --scenario"
+            "--suite draws its own starts, goals and obstacles: give no --goal, --text, --obstacle, --start or --scenario"
         )
     unused = [f for f, v in (("--method", args.method), ("--go-on", args.go_on), ("--record", args.record)) if v]
     unused += ["--trajectories"] if args.trajectories else []

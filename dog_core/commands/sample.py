@@ -7,14 +7,14 @@ from typing import Literal
 
 import numpy as np
 
-from dog_core.commands.common import SceneFlags, checkpoint_dir
+from dog_core.commands.common import LanguageFlags, SceneFlags, checkpoint_dir
 from dog_core.errors import DogError
 from dog_core.planning.guided import SamplerSettings
 from dog_core.worlds.registry import get_world
 
 
 @dataclass
-class Sample(SceneFlags):
+class Sample(SceneFlags, LanguageFlags):
     """Sample the planner's plan distribution from a start."""
 
     out: str = ""
@@ -47,7 +47,8 @@ def run(args: Sample) -> int:
     if args.samples < 1:
         raise DogError(f"--samples must be >= 1, got {args.samples}")
     start = world.start_state(args.start)
-    goal = parse_goal(args.goal or "", scene.state_dims)
+    spec, said = args.text_goal(world, args.goal)
+    goal = parse_goal(spec or "", scene.state_dims)
     settings = replace(
         world.sampler_defaults(), samples=args.samples, method=args.method, steps=args.steps, grad_norm=args.grad_norm
     )
@@ -66,6 +67,7 @@ def run(args: Sample) -> int:
             stride=planner.stride,
             start=start,
             goal=goal.to_spec(),
+            goal_text=said.text if said is not None else "",
             energy=plan.energy[0],
             valid=plan.valid[0],
             chosen=plan.chosen[0],

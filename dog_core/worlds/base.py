@@ -121,6 +121,29 @@ class DrawSpec:
     """The playground view (`playground/views/<view>.py`) that draws this world and adds its controls."""
 
 
+@dataclass(frozen=True)
+class DimInfo:
+    """What one named state dim means, for a reader who has only its name: a language model
+    turning a sentence into a goal (`dog_core.language`)."""
+
+    name: str
+    meaning: str
+    unit: str
+    low: float
+    high: float
+    """The range the world's data and physics keep it in (a goal outside it cannot be met)."""
+
+
+@dataclass(frozen=True)
+class LanguageSheet:
+    """What a world tells a language model about itself, declared once in the world: the task in
+    one paragraph, every state dim's meaning, and worked examples (sentence, spec, explanation)."""
+
+    task: str
+    dims: tuple[DimInfo, ...]
+    examples: tuple[tuple[str, str, str], ...]
+
+
 class World(Protocol):
     """Everything that differs between worlds, for one scene."""
 
@@ -185,6 +208,9 @@ class World(Protocol):
 
     def plot_suite(self, result: Any, path: str) -> None:
         """The figure of a suite's failures."""
+
+    def language(self) -> LanguageSheet:
+        """The world described for a language model (`dog_core.language`)."""
 
     def pd_controller(self) -> Any | None:
         """A hand-written controller to compare the learned executor with (`--method pd`), or None."""

@@ -180,10 +180,26 @@ class HopperView:
             scales=SECONDS_X,
         )
 
+    _custom_spec: str | None = None
+    """A goal the sliders cannot show (the "Describe the goal" box's answer), until a slider moves."""
+
+    def set_goal_spec(self, spec: str) -> None:
+        """Run `spec` (a checked spec) in place of the sliders' goal; moving a slider or choosing a
+        preset goes back to the sliders."""
+        parse_goal(spec, self.dims)
+        self._syncing = True
+        try:
+            self._custom_spec = spec
+            self.preset.value = "(custom)"
+        finally:
+            self._syncing = False
+        self.session.refresh()
+
     def _apply_preset(self) -> None:
         name = self.preset.value
         if name not in HOPPER_PRESETS:
             return
+        self._custom_spec = None
         self._syncing = True
         try:  # a preset sets its goal's weights, nothing else: every goal runs with the same sampler
             self.speed_w.value, self.height_w.value, self.stay_up_w.value = HOPPER_PRESETS[name]
@@ -194,6 +210,7 @@ class HopperView:
     def _on_weights(self) -> None:
         if self._syncing:
             return
+        self._custom_spec = None
         match = [k for k, v in HOPPER_PRESETS.items() if np.allclose(v, self.weights())]
         self.preset.value = match[0] if match else "(custom)"
         self.session.refresh()
@@ -203,7 +220,7 @@ class HopperView:
 
     # -- what the session asks -----------------------------------------------------------------
     def goal_spec(self) -> str:
-        return hopper_goal_spec(self.weights())
+        return self._custom_spec if self._custom_spec is not None else hopper_goal_spec(self.weights())
 
     def goal(self) -> Goal:
         return parse_goal(self.goal_spec(), self.dims)

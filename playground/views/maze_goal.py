@@ -221,6 +221,11 @@ class MazeGoalPanel:
         self._sync_spec_text()
         self.session.refresh()
 
+    def set_goal_spec(self, spec: str) -> None:
+        """Replace the goal with `spec` (a checked spec: the "Describe the goal" box's answer)."""
+        rows = gr.rows_from_spec(spec, self.dims)
+        self._edit_rows(lambda _: rows)
+
     def _sync_spec_text(self) -> None:
         spec = gr.spec_of(self.rows, self.dims)
         if self.spec_text.value != spec:

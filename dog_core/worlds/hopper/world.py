@@ -139,6 +139,11 @@ class HopperWorld:
     def plot_suite(self, result, path: str) -> None:
         raise no_such(self.scene.name, "--suite", "it has no generated suite")
 
+    def language(self):
+        from dog_core.worlds.hopper.language import hopper_sheet
+
+        return hopper_sheet()
+
     def pd_controller(self) -> None:
         return None
 

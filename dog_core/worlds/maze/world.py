@@ -184,6 +184,11 @@ class MazeWorld:
 
         plot_protocol_failures(result, self.layout, path)
 
+    def language(self):
+        from dog_core.worlds.maze.language import maze_sheet
+
+        return maze_sheet(self.layout)
+
     def pd_controller(self) -> PDController:
         return PDController()
 
