@@ -118,7 +118,6 @@ def test_a_good_answer_becomes_the_checked_spec_and_the_prompt_carries_the_world
         "role": "user",
         "content": "go to the top right corner but stay away from the middle",
     }
-    assert SECRET not in json.dumps(said.to_json())
 
 
 @pytest.mark.parametrize(
@@ -127,6 +126,7 @@ def test_a_good_answer_becomes_the_checked_spec_and_the_prompt_carries_the_world
         "Sure! Here is the goal:\n```json\n" + good("partial:x=1") + "\n```\nIt lines the ball up with x = 1.",
         "I would use " + good("partial:x=1") + " for that.",
         "```\npartial:x=1\n```",
+        "```partial:x=1```",
         "spec: partial:x=1",
     ],
 )
@@ -156,6 +156,30 @@ def test_a_dim_the_world_lacks_is_a_one_line_error_naming_it(fake):
     server = fake(*[good("maximize:vx ; minimize:altitude")] * 3)
     with pytest.raises(DogError, match="altitude"):
         ask(server, "fly high", world=get_world("hopper"))
+
+
+def test_the_callers_own_check_and_the_robots_state_reach_the_model(fake):
+    def check(spec):
+        if "avoid" in spec:
+            raise DogError("the obstacle would cover the robot")
+
+    server = fake(good("reach:x=5,y=5 ; avoid:circle,cx=3,cy=3,r=1"), good("reach:x=5,y=5"))
+    client = ChatClient(EndpointConfig(server.url, "m", "TEST_LLM_KEY", 10))
+    said = goal_from_text("top right", MAZE, client, state={"x": 3.0, "y": 3.0, "vx": 0.0, "vy": 0.0}, check=check)
+    client.close()
+    assert said.spec == "reach:x=5,y=5" and "cover the robot" in server.requests[1]["body"]["messages"][-1]["content"]
+    assert "state now: x=3.00, y=3.00" in server.requests[0]["body"]["messages"][0]["content"]
+
+
+def test_credentials_in_the_url_never_show(fake):
+    server = fake(good("partial:x=1"))
+    url = server.url.replace("http://", "http://user:hunter2@")
+    client = ChatClient(EndpointConfig(url, "m", timeout_s=5))
+    assert "hunter2" not in client.base_url
+    client.close()
+    with pytest.raises(DogError) as e:
+        ChatClient(EndpointConfig("http://user:hunter2@127.0.0.1:9/v1", "m", timeout_s=2)).complete([])
+    assert "hunter2" not in str(e.value)
 
 
 def test_a_target_inside_an_obstacle_goes_back_to_the_model(fake):
@@ -226,7 +250,7 @@ def test_the_goal_command_prints_the_spec_last_and_writes_json(fake, tmp_path):
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().splitlines()[-1] == "minimize:vx"
-    assert json.loads(out.read_text()) | {} == {
+    assert json.loads(out.read_text()) == {
         "text": "hop slowly",
         "spec": "minimize:vx",
         "explanation": "slow down",

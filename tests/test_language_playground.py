@@ -18,6 +18,7 @@ def fake():
     server = FakeModel(
         [good("reach:x=4,y=1 ; avoid:circle,cx=3,cy=2,r=0.4,w=20", "bottom right, round the circle"), code, code, code]
         + [(401, {"error": "no"})]
+        + [good("reach:x=1,y=1 ; avoid:circle,cx=3,cy=3,r=0.5", "over the robot"), good("reach:x=1,y=1", "bottom left")]
     )
     yield server
     server.close()
@@ -60,11 +61,19 @@ def test_a_sentence_becomes_the_tabs_goal_and_a_refusal_keeps_it(app, fake):
         # An HTTP error: one notification, and the box works again afterwards (not stuck busy).
         client.press("Ask the model")
         assert client.wait(lambda: any("HTTP 401" in m for _, m in client.notifications()), 60)
-        assert client.wait(lambda: session._asking.acquire(blocking=False), 10)
-        session._asking.release()
+        assert client.wait(lambda: not session.ask_button.disabled, 10) and session.ask_button.label == "Ask the model"
+        # With an obstacle drawn: the model is told of it, an answer with an obstacle over the robot
+        # goes back, and the drawn obstacle stays in the goal the answer becomes.
+        drawn = "avoid:circle,cx=3,cy=2,r=0.4,w=20"
+        assert drawn in session.goal_spec()
+        client.press("Ask the model")
+        assert client.wait(lambda: session.goal_spec() == f"{drawn} ; reach:x=1,y=1", 60), session.goal_spec()
+        assert "circle,cx=3,cy=2,r=0.4" in fake.requests[5]["body"]["messages"][0]["content"]
+        assert "cover the robot" in fake.requests[6]["body"]["messages"][-1]["content"]
+        assert session.worker.wait_idle(60)
         client.click_floor(2.0, 4.0)
-        assert client.wait(lambda: session.goal_spec().startswith("reach:x=2"), 20) and session.worker.wait_idle(60)
-        assert len(fake.requests) == 5 and all(r["path"] == "/v1/chat/completions" for r in fake.requests)
+        assert client.wait(lambda: "reach:x=2" in session.goal_spec(), 20) and session.worker.wait_idle(60)
+        assert len(fake.requests) == 7 and all(r["path"] == "/v1/chat/completions" for r in fake.requests)
     finally:
         client.close()
 

@@ -8,6 +8,7 @@ Authorization header to the configured endpoint; it never appears in an error, a
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ class EndpointConfig:
     model: str | None = None
     api_key_env: str = "OPENAI_API_KEY"
     timeout_s: float = 60.0
+    """httpx's timeout: for connecting and for each read from the server."""
 
     def resolved(self) -> tuple[str, str, str | None]:
         """(base URL, model, key or None), or a one-line error naming what is missing."""
@@ -56,7 +58,10 @@ class ChatClient:
     """Chat completions from one endpoint; `complete(messages)` returns the answer's text."""
 
     def __init__(self, config: EndpointConfig, transport: httpx.BaseTransport | None = None) -> None:
-        self.base_url, self.model, key = config.resolved()
+        url, self.model, key = config.resolved()
+        self.base_url = shown(url)
+        """The endpoint as messages name it (credentials in the URL left out)."""
+        self._url = url
         self.config = config
         headers = {"Authorization": f"Bearer {key}"} if key else {}
         self._http = httpx.Client(timeout=config.timeout_s, headers=headers, transport=transport)
@@ -65,7 +70,7 @@ class ChatClient:
         self._http.close()
 
     def complete(self, messages: list[dict], temperature: float = 0.0) -> str:
-        url = f"{self.base_url}/chat/completions"
+        url = f"{self._url}/chat/completions"
         body = {"model": self.model, "messages": messages, "temperature": temperature}
         for attempt in range(RETRIES + 1):
             try:
@@ -79,7 +84,7 @@ class ChatClient:
                 raise DogError(
                     f"cannot connect to the language model at {self.base_url}: is the server running?"
                 ) from None
-            except httpx.HTTPError as e:
+            except (httpx.HTTPError, httpx.InvalidURL) as e:
                 raise DogError(f"the request to {self.base_url} failed: {type(e).__name__}") from None
             if r.status_code in (401, 403):
                 raise DogError(
@@ -108,7 +113,15 @@ def _wait(r: httpx.Response, attempt: int) -> float:
         after = float(r.headers.get("retry-after", ""))
     except ValueError:
         after = BACKOFF_S * 2**attempt
+    if not math.isfinite(after):
+        after = BACKOFF_S * 2**attempt
     return min(max(after, 0.0), MAX_WAIT_S)
+
+
+def shown(url: str) -> str:
+    """The URL as errors show it: without any user:password part."""
+    head, sep, rest = url.partition("://")
+    return head + sep + rest.split("@", 1)[-1] if "@" in rest.split("/", 1)[0] else url
 
 
 def _detail(r: httpx.Response) -> str:

@@ -20,7 +20,9 @@ ANSWER_FORMAT = (
 )
 
 
-def system_prompt(scene: str, sheet: LanguageSheet, obstacles: tuple[str, ...]) -> str:
+def system_prompt(
+    scene: str, sheet: LanguageSheet, obstacles: tuple[str, ...], state: dict[str, float] | None = None
+) -> str:
     dims = "\n".join(f"- {d.name}: {d.meaning} ({d.unit}, usually {d.low:g}..{d.high:g})" for d in sheet.dims)
     solid = (
         "Solid obstacles in force (the planner already avoids each of them; a target inside one is refused):\n"
@@ -31,13 +33,16 @@ def system_prompt(scene: str, sheet: LanguageSheet, obstacles: tuple[str, ...]) 
     return (
         f"You turn a user's sentence into a goal for a diffusion planner in the scene {scene!r}.\n\n"
         f"The world: {sheet.task}\n\nIts state dims (use these names only):\n{dims}\n\n{solid}\n\n"
-        f"The goal grammar:\n{grammar_text()}\n\n{ANSWER_FORMAT}"
+        + (f"The robot's state now: {', '.join(f'{k}={v:.2f}' for k, v in state.items())}.\n\n" if state else "")
+        + f"The goal grammar:\n{grammar_text()}\n\n{ANSWER_FORMAT}"
     )
 
 
-def messages(scene: str, sheet: LanguageSheet, obstacles: tuple[str, ...], sentence: str) -> list[dict]:
+def messages(
+    scene: str, sheet: LanguageSheet, obstacles: tuple[str, ...], sentence: str, state: dict[str, float] | None = None
+) -> list[dict]:
     """The chat: system prompt, the world's examples as user/assistant turns, the sentence."""
-    out = [{"role": "system", "content": system_prompt(scene, sheet, obstacles)}]
+    out = [{"role": "system", "content": system_prompt(scene, sheet, obstacles, state)}]
     for text, spec, why in sheet.examples:
         out.append({"role": "user", "content": text})
         out.append({"role": "assistant", "content": json.dumps({"spec": spec, "explanation": why})})

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from dog_core.errors import DogError
@@ -23,7 +24,7 @@ MAX_REPAIRS = 2
 """Rounds in which a refused answer goes back to the model with the error (3 answers at most)."""
 MAX_SPEC_CHARS = 2000
 
-_FENCE = re.compile(r"```[a-zA-Z]*\s*\n?(.*?)```", re.DOTALL)
+_FENCE = re.compile(r"```(?:[a-zA-Z]+[ \t]*\n)?\s*(.*?)```", re.DOTALL)
 
 
 @dataclass(frozen=True)
@@ -71,32 +72,48 @@ def read_answer(answer: str) -> tuple[str, str]:
     return re.sub(r"^(spec|goal)\s*[:=]\s*", "", line, flags=re.IGNORECASE).strip().strip("'\""), ""
 
 
-def check_spec(spec: str, world, obstacles: tuple[str, ...]) -> str:
-    """The spec, checked as a goal of `world` with `obstacles` in force; a one-line error if not."""
+def check_spec(spec: str, world, obstacles: tuple[str, ...], check: Callable[[str], None] | None = None) -> str:
+    """The spec, checked as a goal of `world` with `obstacles` in force (and by `check`, the
+    caller's own test); a one-line error if not."""
     if not spec:
         raise DogError("the answer holds no goal spec")
     if len(spec) > MAX_SPEC_CHARS:
         raise DogError(f"the spec is {len(spec)} characters long (at most {MAX_SPEC_CHARS})")
-    goal = parse_goal(spec, world.scene.state_dims)
-    if not goal.terms:
-        raise DogError("the spec holds no goal term")
-    world.check_goal(spec, obstacles)
+    try:
+        goal = parse_goal(spec, world.scene.state_dims)
+        if not goal.terms:
+            raise DogError("the spec holds no goal term")
+        world.check_goal(spec, obstacles)
+        if check is not None:
+            check(goal.to_spec())
+    except DogError:
+        raise
+    except Exception as e:  # noqa: BLE001 - any parser failure on untrusted text is a refusal, not a crash
+        raise DogError(f"the spec cannot be read: {type(e).__name__}") from None
     return goal.to_spec()
 
 
-def goal_from_text(sentence: str, world, client: ChatClient, obstacles: tuple[str, ...] = ()) -> TextGoal:
-    """Ask `client`'s model for `sentence` as a goal of `world`; the checked spec, or a one-line
-    error after `MAX_REPAIRS` repair rounds."""
+def goal_from_text(
+    sentence: str,
+    world,
+    client: ChatClient,
+    obstacles: tuple[str, ...] = (),
+    state: dict[str, float] | None = None,
+    check: Callable[[str], None] | None = None,
+) -> TextGoal:
+    """Ask `client`'s model for `sentence` as a goal of `world` (`state`: where the robot is now,
+    by dim name; `check`: the caller's own test of a spec, whose DogError is sent back like the
+    parser's); the checked spec, or a one-line error after `MAX_REPAIRS` repair rounds."""
     sentence = " ".join(sentence.split())
     if not sentence:
         raise DogError("--text is empty: describe the goal in words")
-    chat = messages(world.scene.name, world.language(), tuple(obstacles), sentence)
+    chat = messages(world.scene.name, world.language(), tuple(obstacles), sentence, state)
     error = ""
     for rounds in range(1, MAX_REPAIRS + 2):
         answer = client.complete(chat)
         spec, why = read_answer(answer)
         try:
-            checked = check_spec(spec, world, tuple(obstacles))
+            checked = check_spec(spec, world, tuple(obstacles), check)
         except DogError as e:
             error = str(e)
             chat += [{"role": "assistant", "content": answer[:MAX_SPEC_CHARS]}, repair_message(spec[:200], error)]

@@ -183,6 +183,9 @@ class HopperView:
     _custom_spec: str | None = None
     """A goal the sliders cannot show (the "Describe the goal" box's answer), until a slider moves."""
 
+    def check_goal_text(self, spec: str) -> None:
+        """Any spec the parser takes runs here (no obstacles, no floor)."""
+
     def set_goal_spec(self, spec: str) -> None:
         """Run `spec` (a checked spec) in place of the sliders' goal; moving a slider or choosing a
         preset goes back to the sliders."""

@@ -113,7 +113,9 @@ class MazeView(MazeGoalPanel):
         cx, cy = (rows - 1) / 2, (cols - 1) / 2
         # up, position, then look_at: a tab's camera moves its look_at along with a new position
         cam.up = (0.0, 0.0, 1.0)
-        cam.position = (cx - 0.45 * rows, cy, 1.15 * max(rows, cols))
+        # From the -y side: x grows to the right and y away from the viewer, as in the figures and
+        # as a language model is told ("top right" is large x and large y).
+        cam.position = (cx, cy - 0.45 * cols, 1.15 * max(rows, cols))
         cam.look_at = (cx, cy, 0.0)
 
     def sampler_defaults(self) -> SamplerSettings:

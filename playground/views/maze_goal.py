@@ -221,9 +221,31 @@ class MazeGoalPanel:
         self._sync_spec_text()
         self.session.refresh()
 
+    def _with_drawn_obstacles(self, spec: str) -> list:
+        """The rows of `spec` after the obstacles drawn now (the model is told they are avoided
+        already, so its answer leaves them out)."""
+        new = gr.rows_from_spec(spec, self.dims)
+        with self.lock:
+            drawn = [r for r in self.rows if r.kind == "avoid"]
+        return drawn + [r for r in new if not (r.kind == "avoid" and any(r.spec == d.spec for d in drawn))]
+
+    def check_goal_text(self, spec: str) -> None:
+        """Refuse (DogError, sent back to the model) a spec whose obstacles, solid here, would cover
+        the robot or its own target."""
+        rows = self._with_drawn_obstacles(spec)
+        if not self.solid.value:
+            return
+        shapes = gr.obstacles_of(rows, self.dims)
+        for shape in shapes:
+            if self.covers_agent(shape):
+                x, y = (float(v) for v in self.session.state[:2])
+                raise DogError(f"the obstacle {shape.to_spec()} would cover the robot at ({x:.2f}, {y:.2f})")
+        self.world.check_goal(spec, tuple(shape.to_spec() for shape in shapes))
+
     def set_goal_spec(self, spec: str) -> None:
-        """Replace the goal with `spec` (a checked spec: the "Describe the goal" box's answer)."""
-        rows = gr.rows_from_spec(spec, self.dims)
+        """Replace the goal with `spec` (a checked spec: the "Describe the goal" box's answer),
+        keeping the obstacles drawn."""
+        rows = self._with_drawn_obstacles(spec)
         self._edit_rows(lambda _: rows)
 
     def _sync_spec_text(self) -> None:
