@@ -41,23 +41,25 @@ class LanguageFlags:
     timeout: float = 60.0
     """seconds to wait for each answer"""
 
-    def goal_from_text(self, world, obstacles: tuple[str, ...] = ()):
-        """The checked `TextGoal` for --text (a one-line error if the model cannot give one)."""
+    def goal_from_text(self, world, obstacles: tuple[str, ...] = (), start=None):
+        """The checked `TextGoal` for --text (a one-line error if the model cannot give one); the
+        model is told the start state (`start`: --start, None: the world's)."""
         from dog_core.language import ChatClient, EndpointConfig, goal_from_text
 
+        state = dict(zip(world.scene.state_dims, (float(v) for v in world.start_state(start))))
         client = ChatClient(EndpointConfig(self.base_url, self.model, self.api_key_env, self.timeout))
         try:
-            return goal_from_text(self.text or "", world, client, obstacles)
+            return goal_from_text(self.text or "", world, client, obstacles, state)
         finally:
             client.close()
 
-    def text_goal(self, world, goal: str | None, obstacles: tuple[str, ...] = ()):
+    def text_goal(self, world, goal: str | None, obstacles: tuple[str, ...] = (), start=None):
         """(the goal spec to run, the `TextGoal` or None): --goal as given, or --text turned into one."""
         if self.text is None:
             return goal, None
         if goal is not None:
             raise DogError("--text and --goal exclude each other: give the goal in words or as a spec")
-        said = self.goal_from_text(world, obstacles)
+        said = self.goal_from_text(world, obstacles, start)
         print(
             f"goal from text ({said.model}, {said.rounds} answer{'s' if said.rounds > 1 else ''}): {said.spec}  # {said.explanation}"
         )

@@ -47,7 +47,7 @@ def run(args: Sample) -> int:
     if args.samples < 1:
         raise DogError(f"--samples must be >= 1, got {args.samples}")
     start = world.start_state(args.start)
-    spec, said = args.text_goal(world, args.goal)
+    spec, said = args.text_goal(world, args.goal, start=args.start)
     goal = parse_goal(spec or "", scene.state_dims)
     settings = replace(
         world.sampler_defaults(), samples=args.samples, method=args.method, steps=args.steps, grad_norm=args.grad_norm
