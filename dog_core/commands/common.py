@@ -39,13 +39,16 @@ class LanguageFlags:
     api_key_env: str = "OPENAI_API_KEY"
     """the environment variable holding the API key (none needed for most local servers)"""
     timeout: float = 60.0
-    """seconds to wait for each answer"""
+    """seconds to wait for the endpoint (connecting, and each read of an answer)"""
 
     def goal_from_text(self, world, obstacles: tuple[str, ...] = (), start=None):
         """The checked `TextGoal` for --text (a one-line error if the model cannot give one); the
-        model is told the start state (`start`: --start, None: the world's)."""
+        model is told the obstacles (a bad one is refused before it is asked) and the start state
+        (`start`: --start, None: the world's)."""
         from dog_core.language import ChatClient, EndpointConfig, goal_from_text
 
+        if obstacles:
+            world.check_goal("", tuple(obstacles))
         state = dict(zip(world.scene.state_dims, (float(v) for v in world.start_state(start))))
         client = ChatClient(EndpointConfig(self.base_url, self.model, self.api_key_env, self.timeout))
         try:
@@ -60,9 +63,7 @@ class LanguageFlags:
         if goal is not None:
             raise DogError("--text and --goal exclude each other: give the goal in words or as a spec")
         said = self.goal_from_text(world, obstacles, start)
-        print(
-            f"goal from text ({said.model}, {said.rounds} answer{'s' if said.rounds > 1 else ''}): {said.spec}  # {said.explanation}"
-        )
+        print(f"goal from text ({said.model}, {said.answers}): {said.spec}  # {said.explanation}")
         return said.spec, said
 
 

@@ -80,8 +80,6 @@ def run(args: Evaluate) -> int:
         return run_protocol_command(args, world)
     if args.text is not None and args.scenario != "all":
         raise DogError("--text and --scenario exclude each other: --text runs its own 'custom' goal")
-    for spec in args.obstacle if args.text is not None else ():
-        world.check_goal("", (spec,))  # a bad obstacle is refused before the model is asked
     goal, said = args.text_goal(world, args.goal, tuple(args.obstacle), args.start)
     if goal is not None or args.obstacle:
         scenarios = [Scenario("custom", goal or "", tuple(args.obstacle), description="a custom goal")]

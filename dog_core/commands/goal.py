@@ -26,10 +26,8 @@ def run(args: GoalFromText) -> int:
     if args.text is None:
         raise DogError('goal needs --text "SENTENCE"')
     world = get_world(args.scene)
-    for spec in args.obstacle:
-        world.check_goal("", (spec,))  # a bad obstacle is refused before the model is asked
     said = args.goal_from_text(world, tuple(args.obstacle))
     write_json(args.json, said.to_json() | {"scene": world.scene.name, "obstacles": list(args.obstacle)})
-    print(f"# {said.explanation} ({said.model}, {said.rounds} answer{'s' if said.rounds > 1 else ''})")
+    print(f"# {said.explanation} ({said.model}, {said.answers})")
     print(said.spec)
     return 0

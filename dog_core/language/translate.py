@@ -38,6 +38,11 @@ class TextGoal:
     rounds: int
     model: str
 
+    @property
+    def answers(self) -> str:
+        """ "1 answer" or "N answers": how the commands report the rounds."""
+        return f"{self.rounds} answer{'s' if self.rounds > 1 else ''}"
+
     def to_json(self) -> dict:
         return {
             "text": self.text,
@@ -51,7 +56,8 @@ class TextGoal:
 def read_answer(answer: str) -> tuple[str, str]:
     """(spec, explanation) from a model's answer: a JSON object with "spec" (bare, in a code fence or
     inside prose), else the fenced or last line as the spec itself."""
-    candidates = [answer.strip(), *(m.strip() for m in _FENCE.findall(answer))]
+    fenced = _FENCE.findall(answer)
+    candidates = [answer.strip(), *(m.strip() for m in fenced)]
     start, end = answer.find("{"), answer.rfind("}")
     if 0 <= start < end:
         candidates.append(answer[start : end + 1])
@@ -63,7 +69,6 @@ def read_answer(answer: str) -> tuple[str, str]:
         if isinstance(obj, dict) and isinstance(obj.get("spec"), str):
             why = obj.get("explanation")
             return obj["spec"].strip(), why.strip() if isinstance(why, str) else ""
-    fenced = _FENCE.findall(answer)
     body = fenced[0] if fenced else answer
     lines = [ln.strip().strip("`").strip() for ln in body.strip().splitlines() if ln.strip()]
     if not lines:
