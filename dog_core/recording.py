@@ -125,7 +125,18 @@ def _take_stream():
     with _idle_lock:
         if _idle_streams:
             return _idle_streams.pop()
-    return _rr().RecordingStream(APPLICATION_ID, send_properties=True)
+    rr = _rr()
+    return rr.RecordingStream(APPLICATION_ID, send_properties=True, batcher_config=file_batching(rr))
+
+
+def file_batching(rr):
+    """Chunks gathered for 2 s (rerun's default: 0.2 s) before they go to the file. Every chunk
+    carries its own schema (~2 KB): a door episode's 30 posed bodies and plots in 0.2 s chunks of
+    a few rows each made 3.9 MB a recorded episode, most of it that overhead (docs/recordings.md).
+    `flush()` still writes everything logged so far."""
+    import datetime
+
+    return rr.ChunkBatcherConfig(flush_tick=datetime.timedelta(seconds=2), flush_num_bytes=8 * 2**20)
 
 
 def _give_back_stream(rec) -> None:

@@ -428,6 +428,8 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
     def _arrived(self, agent: Agent) -> tuple[str, str] | None:
         """The goal's own arrival test (`Goal.arrival`), as `evaluate` ends an episode: every
         terminal term has held since the goal was set (a new goal or a reset starts it afresh)."""
+        if not self.world.scene.ends_on_arrival:  # the world's goals are states to reach and hold
+            return None
         key = (id(agent), agent.goal_version)
         if getattr(self, "_arrival_key", None) != key:
             self._arrival_key, self._arrival = key, agent.goal.arrival()

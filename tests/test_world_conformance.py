@@ -23,7 +23,11 @@ from dog_core.planning.planner import DiffusionPlanner
 from dog_core.worlds.base import World
 from dog_core.worlds.registry import FAMILIES, worlds
 
-TINY_DATA = {"maze": {"steps": 3000}, "hopper": {"steps": 3000, "level": "medium", "workers": 1}}
+TINY_DATA = {
+    "maze": {"steps": 3000},
+    "hopper": {"steps": 3000, "level": "medium", "workers": 1},
+    "door": {"steps": 1000, "workers": 1},
+}
 """The smallest dataset each family's generator makes in a second or two (the hopper records its
 shipped medium policy)."""
 

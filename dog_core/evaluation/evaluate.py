@@ -76,7 +76,7 @@ def evaluate_scenario(
     early end by the world (a fall). Each
     solid obstacle also becomes an avoid term with the world's margin and weight unless
     `avoid_obstacles` is off; an episode ends once its goal's terminal terms hold (an arrival)
-    unless `go_on`."""
+    unless `go_on` or the world's episodes run their whole length (`Scene.ends_on_arrival`)."""
     if method not in METHODS:
         raise DogError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
     if episodes < 1:
@@ -96,7 +96,7 @@ def evaluate_scenario(
     if not avoid_obstacles:  # the agent adds none either
         agent_config = replace(agent_config, obstacle_avoid=None)
     agent = Agent(planner, actor, goal, settings, agent_config)
-    done_fn = None if go_on else goal.arrival()
+    done_fn = None if go_on or not world.scene.ends_on_arrival else goal.arrival()
     names = None
     if recorder is not None:
         names = [f"{scenario.name}/{method}/ep_{k:03d}" for k in range(episodes)]

@@ -76,11 +76,13 @@ class LearnedExecutor:
         return self.model.config
 
     def reachable(self, state: torch.Tensor, waypoint: torch.Tensor) -> torch.Tensor:
-        """The waypoint moved towards the state along s' - s until the step is within `reach`."""
+        """The waypoint moved towards the state along s' - s until the step is within `reach`; a dim
+        the data never moved (reach 0) stays at the state's value."""
         if self.reach is None:
             return waypoint
-        step = waypoint - state
-        over = (step.abs() / self.reach.to(step.dtype)).amax(dim=-1, keepdim=True)  # > 1: out of reach
+        reach = self.reach.to(state.dtype)
+        step = torch.where(reach > 0, waypoint - state, torch.zeros_like(state))
+        over = (step.abs() / reach.clamp(min=torch.finfo(state.dtype).tiny)).amax(dim=-1, keepdim=True)  # > 1: too far
         return state + step / over.clamp(min=1.0)
 
     @torch.no_grad()
@@ -105,8 +107,8 @@ def load_executor(directory: str | Path, hint: str = "") -> LearnedExecutor:
         reach = meta.get("reach")  # absent in checkpoints trained before it existed
         if reach is not None:
             reach = torch.tensor([float(r) for r in reach], dtype=torch.float32)
-            if reach.shape != (config.state_dim,) or not bool(torch.isfinite(reach).all() and (reach > 0).all()):
-                raise ValueError(f"reach must be {config.state_dim} positive numbers, got {meta['reach']}")
+            if reach.shape != (config.state_dim,) or not bool(torch.isfinite(reach).all() and (reach >= 0).all()):
+                raise ValueError(f"reach must be {config.state_dim} numbers >= 0, got {meta['reach']}")
     except (KeyError, TypeError, ValueError) as e:
         raise DogError(f"{meta_path} is missing or has a bad field: {e}") from None
     model = MLPExecutor(config)

@@ -115,6 +115,12 @@ def train_planner(
     return train_loop(model, loss_fn, config.loop, out_dir, "planner", meta, progress=progress)
 
 
+def has_kinematic_pairs(scene: Scene) -> bool:
+    """Whether the scene's state has (q, vq) pairs for the kinematic residuals (the door's has none)."""
+    named = scene.kinematic_positions
+    return any(f"v{d}" in scene.state_dims and (named is None or d in named) for d in scene.state_dims)
+
+
 def scene_defaults(scene: Scene) -> tuple[PlannerTrainConfig, ExecutorTrainConfig]:
     """The default configs with the scene's plan shape, T_a and network sizes."""
     planner = PlannerTrainConfig(
@@ -124,7 +130,10 @@ def scene_defaults(scene: Scene) -> tuple[PlannerTrainConfig, ExecutorTrainConfi
     )
     p_steps, e_steps = scene.train_steps
     planner = replace(
-        planner, unet=replace(planner.unet, state_dim=scene.state_dim), loop=replace(planner.loop, steps=p_steps)
+        planner,
+        unet=replace(planner.unet, state_dim=scene.state_dim),
+        loop=replace(planner.loop, steps=p_steps),
+        kinematic_features=has_kinematic_pairs(scene),
     )
     ex = ExecutorConfig(
         state_dim=scene.state_dim, action_dim=len(scene.action_dims), max_delta=scene.executor_max_delta

@@ -56,6 +56,10 @@ class Scene:
     """N, the planner's noise schedule length."""
     train_steps: tuple[int, int] = (12_000, 20_000)
     """Default training steps of (planner, executor), sized for the time budget on 2 CPU cores."""
+    ends_on_arrival: bool = True
+    """Whether an episode ends once its goal's terminal terms hold (`evaluate --go-on` runs it on);
+    False where the world's protocol fixes the episode's length (the door's goals are states to
+    reach and hold)."""
     fast_checkpoint: str | None = None
     """A shipped checkpoint (under assets/checkpoints) with a planner made for interactive replanning,
     which the playground loads instead of the default; None: the playground uses the default too."""

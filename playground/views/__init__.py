@@ -36,10 +36,11 @@ A preset sets a goal and nothing else: every goal runs with the world's default 
 
 from __future__ import annotations
 
+from playground.views.door import DoorView
 from playground.views.hopper import HopperView
 from playground.views.maze import MazeView
 
-VIEWS = {"maze": MazeView, "hopper": HopperView}
+VIEWS = {"maze": MazeView, "hopper": HopperView, "door": DoorView}
 """`DrawSpec.view` -> the class that draws that world."""
 
 

@@ -1,0 +1,159 @@
+"""Gymnasium-robotics' AdroitHandDoor-v1 as a world: the Adroit hand and the door, data from a
+scripted behaviour policy, and the paper's door goals (keep closed, open, open to an angle)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from dog_core.errors import DogError
+from dog_core.goals import parse_goal
+from dog_core.planning.agent import AgentConfig, Rollout
+from dog_core.planning.guided import SamplerSettings
+from dog_core.worlds.base import DrawSpec, Scenario, Scene, no_such
+from dog_core.worlds.door.env import ACTION_DIMS, ENV_ID, HINGE_MAX, STATE_DIMS, make_door_env
+from dog_core.worlds.door.episodes import DoorEpisodes
+from dog_core.worlds.door.metrics import door_line, door_metrics, plot_door
+from dog_core.worlds.door.scenarios import DOOR_SCENARIOS
+
+DOOR = Scene(
+    name="door",
+    family="door",
+    env_id=ENV_ID,
+    state_dims=STATE_DIMS,
+    action_dims=ACTION_DIMS,
+    max_episode_steps=200,
+    default_dataset_id="dog/door-scripted-v0",
+    dt=0.01,
+    plan_horizon=32,
+    plan_stride=4,
+    executor_max_delta=4,
+    kinematic_positions=None,
+    predict="x0",
+    diffusion_steps=100,
+    train_steps=(12_000, 10_000),
+    ends_on_arrival=False,
+)
+"""Plans look 124 env steps (1.24 s of the 2 s episode) ahead, 4 env steps per plan step: far
+enough that a plan from the closed door reaches the door opened. The observation has no
+velocities, so the planner gets no kinematic residuals; it predicts x0 on a 100-step schedule,
+as the hopper's does. Episodes run all 200 steps (D4RL's door protocol): the door's goals are
+states to reach and hold, so an arrival does not end one."""
+
+GENERIC_FLAGS = ("steps", "seed", "dataset_id", "action_noise", "workers")
+"""The `generate` flags the door takes; the others belong to other worlds."""
+
+
+class DoorWorld:
+    """AdroitHandDoor-v1: episode e of seed s starts from the env's reset with seed 1000 s + e (the
+    hand at rest, the door closed and placed at random) and runs 200 steps."""
+
+    def __init__(self) -> None:
+        self.scene = DOOR
+        self.draw = DrawSpec(floor_dims=None, view="door")
+
+    obstacle_avoid = ""
+    """Nothing to place obstacles on: the door scene is the hand, the door and its frame."""
+    bench_scenarios = ("open", "keep-closed")
+    reward_table = None
+
+    def make_env(self, **kwargs):
+        return make_door_env(**kwargs)
+
+    def sampler_defaults(self) -> SamplerSettings:
+        return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.1)
+
+    def agent_defaults(self) -> AgentConfig:
+        return AgentConfig(replan_every=4, max_steps=200, warm_start=False, path_velocity=0.0)
+
+    def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
+        if start is not None:
+            raise no_such(self.scene.name, "--start", "every door episode starts from the env's reset")
+        return DoorEpisodes(self.make_env(), [0]).observe()[0].astype(np.float64)
+
+    def episodes(
+        self, n: int, seed: int, start: tuple[float, ...] | None = None, obstacles: tuple[str, ...] = ()
+    ) -> DoorEpisodes:
+        if start is not None:
+            self.start_state(start)
+        if obstacles:
+            raise no_such(self.scene.name, "--obstacle", "the door scene has nothing to place obstacles in")
+        return DoorEpisodes(self.make_env(), [seed * 1000 + e for e in range(n)])
+
+    def scenarios(self) -> dict[str, Scenario]:
+        return DOOR_SCENARIOS
+
+    def check_goal(self, goal_spec: str, obstacles: tuple[str, ...]) -> None:
+        """Refuse obstacles, and a hinge angle the door cannot reach (outside 0-1.57 rad)."""
+        if obstacles:
+            raise no_such(self.scene.name, "--obstacle", "the door scene has nothing to place obstacles in")
+        goal = parse_goal(goal_spec, self.scene.state_dims)
+        for term in goal.terms:
+            targets = getattr(term, "targets", {})
+            if "hinge" in targets and not 0.0 <= targets["hinge"] <= HINGE_MAX:
+                raise DogError(
+                    f"{term.to_spec()}: the door's hinge turns from 0 to {HINGE_MAX:g} rad, not {targets['hinge']:g}"
+                )
+
+    def metrics(self, scenario: Scenario, rollout: Rollout, batch: DoorEpisodes) -> dict:
+        return door_metrics(scenario.goal, rollout)
+
+    def summary_line(self, m: dict) -> str:
+        return door_line(m)
+
+    def plot(self, results: list, path: str) -> None:
+        plot_door(results, path)
+
+    def recorder(
+        self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=(), blueprint=True
+    ):
+        from dog_core.recording import scene_recorder
+        from dog_core.worlds.door.recording import DoorRecordingView
+
+        view = DoorRecordingView(self.make_env().unwrapped)
+        return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles, blueprint)
+
+    def suite_cases(self, families: tuple[str, ...], per_family: int, seed: int) -> list:
+        raise no_such(
+            self.scene.name, "--suite", "the generated suite places starts, targets and obstacles on a floor plan"
+        )
+
+    def suite_episodes(self, cases: list):
+        raise no_such(self.scene.name, "--suite", "it has no generated suite")
+
+    def plot_suite(self, result, path: str) -> None:
+        raise no_such(self.scene.name, "--suite", "it has no generated suite")
+
+    def language(self):
+        from dog_core.worlds.door.language import door_sheet
+
+        return door_sheet()
+
+    def pd_controller(self) -> None:
+        return None
+
+    def generate_command(self, dataset_id: str) -> str | None:
+        return "python -m dog_core generate --scene door" if dataset_id == DOOR.default_dataset_id else None
+
+    def generate(self, config, progress: bool) -> None:
+        """Record the scripted behaviour policy's episodes (`dog_core/worlds/door/datasets.py`)."""
+        from dog_core.worlds.door.datasets import DoorGenerateConfig, generate
+
+        for flag, value in vars(config).items():
+            if flag not in (*GENERIC_FLAGS, "scene", "quiet") and value not in (None, False):
+                raise no_such(self.scene.name, f"--{flag.replace('_', '-')}", "it is another world's flag")
+        defaults = DoorGenerateConfig()
+        cfg = DoorGenerateConfig(
+            steps=defaults.steps if config.steps is None else config.steps,
+            seed=config.seed,
+            action_noise=defaults.action_noise if config.action_noise is None else config.action_noise,
+            workers=defaults.workers if config.workers is None else config.workers,
+            dataset_id=config.dataset_id or DOOR.default_dataset_id,
+        )
+        report = generate(cfg, progress=progress)
+        print(f"wrote dataset {report}")
+
+
+def worlds() -> list[DoorWorld]:
+    return [DoorWorld()]
