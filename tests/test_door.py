@@ -101,8 +101,9 @@ def test_door_measures_opened_kept_closed_and_held():
 def test_goals_the_door_cannot_meet_are_refused():
     world = get_world("door")
     world.check_goal("partial:hinge=0.8,tol=0.1", ())
-    with pytest.raises(DogError, match="hinge turns from 0 to 1.57"):
-        world.check_goal("partial:hinge=2", ())
+    for never in ("partial:hinge=2", "reach:hinge=-0.2", "above:hinge=1.7", "below:hinge=-0.1 ; maximize:latch"):
+        with pytest.raises(DogError, match="hinge turns from 0 to 1.57"):
+            world.check_goal(never, ())
     with pytest.raises(DogError, match="names state dim 'knob'"):
         world.check_goal("partial:knob=1", ())
     with pytest.raises(DogError, match="--obstacle is not for door"):

@@ -14,13 +14,13 @@ class Generate(SceneFlags):
     """Write a scene's offline dataset (Minari; no goals stored)."""
 
     steps: int | None = None
-    """env steps (default: mazes 1000000; hopper 200000 per level)"""
+    """env steps (default: mazes 1000000; hopper 200000 per level; door 300000)"""
     seed: int = 0
     """random seed"""
     dataset_id: str | None = None
     """Minari dataset id (default: the scene's, e.g. dog/maze2d-open-v0)"""
     action_noise: float | None = None
-    """action noise std (default: mazes 0.5, hopper 0)"""
+    """action noise std (default: mazes 0.5, hopper 0, door 0.02)"""
     episode_steps: int | None = None
     """mazes: the episode length the stream is cut into (default 1000)"""
     level: str | None = None
@@ -34,7 +34,7 @@ class Generate(SceneFlags):
     tall_iterations: int | None = None
     """hopper: ARS updates fine-tuning the expert into the tall gait with --policy-out"""
     workers: int | None = None
-    """hopper: rollout processes (default: the CPU count, at most 8)"""
+    """hopper, door: rollout processes (default: the CPU count, at most 8)"""
     quiet: bool = False
     """no progress bar"""
 

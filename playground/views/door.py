@@ -40,6 +40,17 @@ DENOISE_LIFT = 0.25
 """Metres above the guided palm paths at which the scrubber draws the unguided ones."""
 
 
+def hand_bones(model) -> list[tuple[int, int]]:
+    """(parent, child) body pairs of the hand below the wrist: a ghost hand's wire skeleton (the
+    forearm, drawn from its origin at the slide's far end, would cross the scene)."""
+    wrist = model.body("wrist").id
+    below = {wrist}
+    for b in range(wrist + 1, model.nbody):  # MuJoCo numbers a child after its parent
+        if int(model.body_parentid[b]) in below:
+            below.add(b)
+    return [(int(model.body_parentid[b]), b) for b in sorted(below - {wrist})]
+
+
 def preset_spec(name: str, angle: float) -> str:
     """The goal spec of a preset (`open to the angle`: the slider's angle)."""
     return open_to(angle) if name == "open to the angle" else DOOR_SCENARIOS[name].goal
@@ -72,7 +83,7 @@ class DoorView:
         self.poser = DoorPoser(u)  # the bodies, on the rollout thread
         self.ghost_poser = DoorPoser(u)  # the plan's ghosts, on the planning worker
         self.meshes = body_meshes(u.model)
-        self.parents = {b: int(u.model.body_parentid[b]) for b in self.meshes}
+        self.bones = hand_bones(u.model)
         self.plan_dt = self.world.scene.dt * session.shared.planner.stride
         self.max_steps = self.world.agent_defaults().max_steps
         self._syncing = False
@@ -97,7 +108,7 @@ class DoorView:
     @staticmethod
     def frame_camera(cam, world) -> None:
         """Behind and beside the hand, looking at the door."""
-        cam.up, cam.position, cam.look_at = (0.0, 0.0, 1.0), (-0.75, -0.85, 0.65), (0.0, 0.15, 0.2)
+        cam.up, cam.position, cam.look_at = (0.0, 0.0, 1.0), (0.45, -0.7, 0.55), (-0.05, 0.1, 0.2)
 
     def sampler_defaults(self) -> SamplerSettings:
         return self.world.sampler_defaults()
@@ -239,7 +250,7 @@ class DoorView:
         segs = []
         for s in states:
             xpos, _ = self.ghost_poser.body_poses(s)
-            segs += [(xpos[p], xpos[b]) for b, p in self.parents.items() if p in self.parents]
+            segs += [(xpos[p], xpos[b]) for p, b in self.bones]
         return np.asarray(segs, np.float32).reshape(-1, 2, 3)
 
     def draw_goal(self) -> None:

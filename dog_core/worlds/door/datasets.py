@@ -40,8 +40,8 @@ EPISODE_STEPS = 200
 class DoorGenerateConfig:
     """How much door data to record, and how."""
 
-    steps: int = 200_000
-    """Env steps in all (1000 episodes of 200)."""
+    steps: int = 300_000
+    """Env steps in all (1500 episodes of 200)."""
     seed: int = 0
     """Seeds the episodes' reset states, their behaviours and the action noise."""
     action_noise: float = 0.02

@@ -19,8 +19,9 @@ import numpy as np
 
 ENV_ID = "AdroitHandDoor-v1"
 ARM_JOINTS = ("arrx", "arry", "arrz", "wrj1", "wrj0")
-"""The forearm's rotations about world x, y, z and the wrist's two joints (the forearm's forward
-slide ARTz is actuated but left out of the observation, as in D4RL)."""
+"""The forearm's pitch (about world -x), yaw (about +z) and roll (about its own axis, +y towards the
+door), then the wrist's two joints; the forearm's slide towards the door (ARTz, along +y) is
+actuated but left out of the observation, as in D4RL."""
 FINGER_JOINTS = (
     *(f"ffj{i}" for i in (3, 2, 1, 0)),
     *(f"mfj{i}" for i in (3, 2, 1, 0)),

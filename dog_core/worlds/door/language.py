@@ -16,11 +16,11 @@ TASK = (
 
 _FINGERS = {"ff": "first finger", "mf": "middle finger", "rf": "ring finger", "lf": "little finger", "th": "thumb"}
 _ARM = {
-    "arrx": "forearm rotation about world x",
-    "arry": "forearm rotation about world y",
-    "arrz": "forearm rotation about world z",
-    "wrj1": "wrist deviation",
-    "wrj0": "wrist flexion",
+    "arrx": "forearm pitch (about world -x; + tilts the hand down)",
+    "arry": "forearm yaw (about world +z)",
+    "arrz": "forearm roll about its own axis (world +y, towards the door)",
+    "wrj1": "wrist side-to-side (about world +z at rest)",
+    "wrj0": "wrist flexion (about world -x at rest)",
 }
 _POINTS = {"palm": "the palm", "handle": "the door handle", "gap": "the palm minus the handle"}
 

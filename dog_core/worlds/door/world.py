@@ -3,12 +3,14 @@ scripted behaviour policy, and the paper's door goals (keep closed, open, open t
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 
 from dog_core.errors import DogError
 from dog_core.goals import parse_goal
+from dog_core.goals.terms import Bound
 from dog_core.planning.agent import AgentConfig, Rollout
 from dog_core.planning.guided import SamplerSettings
 from dog_core.worlds.base import DrawSpec, Scenario, Scene, no_such
@@ -65,7 +67,9 @@ class DoorWorld:
         return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.1)
 
     def agent_defaults(self) -> AgentConfig:
-        return AgentConfig(replan_every=4, max_steps=200, warm_start=False, path_velocity=0.0)
+        """Replan every 64 env steps (three replans an episode), warm: replanned every 4 steps the
+        hand never opened the door, unguided or asked to (docs/door.md, "Why it replans rarely")."""
+        return AgentConfig(replan_every=64, max_steps=200, warm_start=True, path_velocity=0.0)
 
     def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
         if start is not None:
@@ -90,11 +94,11 @@ class DoorWorld:
             raise no_such(self.scene.name, "--obstacle", "the door scene has nothing to place obstacles in")
         goal = parse_goal(goal_spec, self.scene.state_dims)
         for term in goal.terms:
-            targets = getattr(term, "targets", {})
-            if "hinge" in targets and not 0.0 <= targets["hinge"] <= HINGE_MAX:
-                raise DogError(
-                    f"{term.to_spec()}: the door's hinge turns from 0 to {HINGE_MAX:g} rad, not {targets['hinge']:g}"
-                )
+            angle = getattr(term, "targets", {}).get("hinge")
+            if isinstance(term, Bound) and term.dim == "hinge":
+                angle = term.level
+            if angle is not None and not 0.0 <= angle <= HINGE_MAX:
+                raise DogError(f"{term.to_spec()}: the door's hinge turns from 0 to {HINGE_MAX:g} rad, not {angle:g}")
 
     def metrics(self, scenario: Scenario, rollout: Rollout, batch: DoorEpisodes) -> dict:
         return door_metrics(scenario.goal, rollout)
@@ -140,6 +144,8 @@ class DoorWorld:
         """Record the scripted behaviour policy's episodes (`dog_core/worlds/door/datasets.py`)."""
         from dog_core.worlds.door.datasets import DoorGenerateConfig, generate
 
+        if config.episode_steps is not None:
+            raise no_such(self.scene.name, "--episode-steps", "every door episode is the env's 200 steps")
         for flag, value in vars(config).items():
             if flag not in (*GENERIC_FLAGS, "scene", "quiet") and value not in (None, False):
                 raise no_such(self.scene.name, f"--{flag.replace('_', '-')}", "it is another world's flag")
@@ -148,7 +154,7 @@ class DoorWorld:
             steps=defaults.steps if config.steps is None else config.steps,
             seed=config.seed,
             action_noise=defaults.action_noise if config.action_noise is None else config.action_noise,
-            workers=defaults.workers if config.workers is None else config.workers,
+            workers=config.workers if config.workers is not None else max(1, min(os.cpu_count() or 1, 8)),
             dataset_id=config.dataset_id or DOOR.default_dataset_id,
         )
         report = generate(cfg, progress=progress)
