@@ -38,3 +38,22 @@ class EpisodeBatch(Protocol):
 
     def close(self) -> None:
         """Give back whatever the batch borrowed from its env."""
+
+
+class NoObstacles:
+    """The obstacle members of an episode batch whose world has none (the hopper, the door). Mixed
+    into such a batch's class (it needs `self.n`)."""
+
+    n: int
+
+    def ground_goal(self, goal):
+        return goal
+
+    def solid_obstacles(self) -> list[tuple[str, ...]]:
+        return [()] * self.n
+
+    def touched_obstacle(self, e: int) -> bool:
+        return False
+
+    def close(self) -> None:
+        pass

@@ -220,6 +220,24 @@ class World(Protocol):
         """A hand-written controller to compare the learned executor with (`--method pd`), or None."""
 
 
+class NoSuite:
+    """The suite members of a world without a floor plan (the hopper, the door): each a one-line
+    refusal. Mixed into such a world's class (it needs `self.scene`)."""
+
+    scene: Scene
+
+    def suite_cases(self, families: tuple[str, ...], per_family: int, seed: int) -> list:
+        raise no_such(
+            self.scene.name, "--suite", "the generated suite places starts, targets and obstacles on a floor plan"
+        )
+
+    def suite_episodes(self, cases: list):
+        raise no_such(self.scene.name, "--suite", "it has no generated suite")
+
+    def plot_suite(self, result, path: str) -> None:
+        raise no_such(self.scene.name, "--suite", "it has no generated suite")
+
+
 def pick_scenarios(scenarios: dict[str, Scenario], name: str) -> list[Scenario]:
     """One scenario by name, or all of them for 'all'; a one-line error naming the known ones."""
     if name == "all":

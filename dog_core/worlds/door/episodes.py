@@ -9,10 +9,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from dog_core.planning.episodes import NoObstacles
 from dog_core.worlds.door.env import STATE_DIMS, door_step, observe
 
 
-class DoorEpisodes:
+class DoorEpisodes(NoObstacles):
     """Door episodes, episode e starting from `env.reset(seed=seeds[e])` (the hand at rest, the door
     closed and placed at random). Nothing ends an episode early: it runs to `max_steps`."""
 
@@ -44,15 +45,3 @@ class DoorEpisodes:
         self.place(e)
         reward = door_step(self.u, self.model, self.datas[e], np.asarray(action, dtype=np.float64), self.obs[e])
         return reward, False
-
-    def ground_goal(self, goal):
-        return goal
-
-    def solid_obstacles(self) -> list[tuple[str, ...]]:
-        return [()] * self.n
-
-    def touched_obstacle(self, e: int) -> bool:
-        return False
-
-    def close(self) -> None:
-        pass

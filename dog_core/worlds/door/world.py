@@ -13,7 +13,7 @@ from dog_core.goals import parse_goal
 from dog_core.goals.terms import Bound
 from dog_core.planning.agent import AgentConfig, Rollout
 from dog_core.planning.guided import SamplerSettings
-from dog_core.worlds.base import DrawSpec, Scenario, Scene, no_such
+from dog_core.worlds.base import DrawSpec, NoSuite, Scenario, Scene, no_such
 from dog_core.worlds.door.env import ACTION_DIMS, ENV_ID, HINGE_MAX, STATE_DIMS, make_door_env
 from dog_core.worlds.door.episodes import DoorEpisodes
 from dog_core.worlds.door.metrics import door_line, door_metrics, plot_door
@@ -47,7 +47,7 @@ GENERIC_FLAGS = ("steps", "seed", "dataset_id", "action_noise", "workers")
 """The `generate` flags the door takes; the others belong to other worlds."""
 
 
-class DoorWorld:
+class DoorWorld(NoSuite):
     """AdroitHandDoor-v1: episode e of seed s starts from the env's reset with seed 1000 s + e (the
     hand at rest, the door closed and placed at random) and runs 200 steps."""
 
@@ -117,17 +117,6 @@ class DoorWorld:
 
         view = DoorRecordingView(self.make_env().unwrapped)
         return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles, blueprint)
-
-    def suite_cases(self, families: tuple[str, ...], per_family: int, seed: int) -> list:
-        raise no_such(
-            self.scene.name, "--suite", "the generated suite places starts, targets and obstacles on a floor plan"
-        )
-
-    def suite_episodes(self, cases: list):
-        raise no_such(self.scene.name, "--suite", "it has no generated suite")
-
-    def plot_suite(self, result, path: str) -> None:
-        raise no_such(self.scene.name, "--suite", "it has no generated suite")
 
     def language(self):
         from dog_core.worlds.door.language import door_sheet

@@ -6,10 +6,11 @@ import mujoco
 import numpy as np
 
 from dog_core.errors import DogError
+from dog_core.planning.episodes import NoObstacles
 from dog_core.worlds.hopper.env import STATE_DIMS, hopper_step, is_default_hopper_v5
 
 
-class HopperEpisodes:
+class HopperEpisodes(NoObstacles):
     """Hopper-v5 episodes, episode e starting from `env.reset(seed=seeds[e])` (the standing pose
     plus gymnasium's +-0.005 reset noise); an episode terminates when the hopper is unhealthy
     (falls), exactly as the env would end it."""
@@ -41,15 +42,3 @@ class HopperEpisodes:
         a = np.clip(np.asarray(action, dtype=np.float64), self.low, self.high)
         reward, healthy = hopper_step(self.model, self.datas[e], a, self.nstep, self.dt, self.obs[e])
         return reward, not healthy
-
-    def ground_goal(self, goal):
-        return goal
-
-    def solid_obstacles(self) -> list[tuple[str, ...]]:
-        return [()] * self.n
-
-    def touched_obstacle(self, e: int) -> bool:
-        return False
-
-    def close(self) -> None:
-        pass

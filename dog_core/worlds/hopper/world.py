@@ -13,7 +13,7 @@ from dog_core.errors import DogError
 from dog_core.goals import parse_goal
 from dog_core.planning.agent import AgentConfig, Rollout
 from dog_core.planning.guided import SamplerSettings
-from dog_core.worlds.base import DrawSpec, Scenario, Scene, no_such
+from dog_core.worlds.base import DrawSpec, NoSuite, Scenario, Scene, no_such
 from dog_core.worlds.hopper.env import ACTION_DIMS, STATE_DIMS, VX, Z
 from dog_core.worlds.hopper.episodes import HopperEpisodes
 from dog_core.worlds.hopper.metrics import episode_metrics, plot_hopper, summarize
@@ -48,7 +48,7 @@ is left out of the kinematic residuals: its velocity often hits the env's +-10 c
 data break p' - p = mean v dt there (docs/hopper.md)."""
 
 
-class HopperWorld:
+class HopperWorld(NoSuite):
     """Hopper-v5: every episode starts standing (the env's reset, episode e of seed s from reset
     seed 1000 s + e) and ends when it falls (the env's own health test) or after max_steps."""
 
@@ -127,17 +127,6 @@ class HopperWorld:
 
         view = HopperRecordingView(self.make_env().unwrapped.model, self.scene.dt)
         return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles, blueprint)
-
-    def suite_cases(self, families: tuple[str, ...], per_family: int, seed: int) -> list:
-        raise no_such(
-            self.scene.name, "--suite", "the generated suite places starts, targets and obstacles on a floor plan"
-        )
-
-    def suite_episodes(self, cases: list):
-        raise no_such(self.scene.name, "--suite", "it has no generated suite")
-
-    def plot_suite(self, result, path: str) -> None:
-        raise no_such(self.scene.name, "--suite", "it has no generated suite")
 
     def language(self):
         from dog_core.worlds.hopper.language import hopper_sheet
