@@ -14,8 +14,9 @@ also suits offline RL.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from tqdm import tqdm
@@ -47,7 +48,8 @@ class DoorGenerateConfig:
     action_noise: float = 0.02
     """Std of Gaussian noise added to the scripted actions (in the [-1, 1] action units), on top of
     the controller's own variability (its rates, grasp points, timing and OU noise on its targets)."""
-    workers: int = 2
+    workers: int = field(default_factory=lambda: max(1, min(os.cpu_count() or 1, 8)))
+    """Recording processes: the CPU count, at most 8."""
     dataset_id: str = "dog/door-scripted-v0"
 
     def __post_init__(self) -> None:

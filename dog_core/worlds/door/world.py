@@ -3,7 +3,6 @@ scripted behaviour policy, and the paper's door goals (keep closed, open, open t
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -143,7 +142,7 @@ class DoorWorld(NoSuite):
             steps=defaults.steps if config.steps is None else config.steps,
             seed=config.seed,
             action_noise=defaults.action_noise if config.action_noise is None else config.action_noise,
-            workers=config.workers if config.workers is not None else max(1, min(os.cpu_count() or 1, 8)),
+            workers=defaults.workers if config.workers is None else config.workers,
             dataset_id=config.dataset_id or DOOR.default_dataset_id,
         )
         report = generate(cfg, progress=progress)
