@@ -27,6 +27,19 @@ class SceneFlags:
 
 
 @dataclass
+class DeviceFlags:
+    device: str = "auto"
+    """where the networks run: auto (CUDA when there, else the CPU), cpu, cuda, cuda:N or mps;
+    MuJoCo always steps on the CPU"""
+
+    def torch_device(self):
+        """The checked torch device (a one-line DogError if it is not there)."""
+        from dog_core.devices import resolve_device
+
+        return resolve_device(self.device)
+
+
+@dataclass
 class LanguageFlags:
     """Where the language model that turns --text into a goal is (`dog_core.language`)."""
 
@@ -146,13 +159,15 @@ def checkpoint_dir(checkpoint: str | None, scene) -> tuple[Path, str]:
     return directory, TRAIN_HINT.format(scene=scene.name, dataset=scene.default_dataset_id, out=directory)
 
 
-def load_models(checkpoint: str | None, scene):
-    """(directory, planner, executor) from --checkpoint or the scene's shipped model."""
+def load_models(checkpoint: str | None, scene, device=None):
+    """(directory, planner, executor) from --checkpoint or the scene's shipped model, on `device`
+    (a torch device; None: the CPU)."""
     from dog_core.models.executor import load_executor
     from dog_core.planning.planner import DiffusionPlanner
 
     directory, hint = checkpoint_dir(checkpoint, scene)
-    return directory, DiffusionPlanner.load(directory, hint=hint), load_executor(directory, hint=hint)
+    planner = DiffusionPlanner.load(directory, hint=hint, device=device)
+    return directory, planner, load_executor(directory, hint=hint, device=device)
 
 
 def write_json(path: str | None, report: dict) -> None:

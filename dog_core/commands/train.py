@@ -1,17 +1,22 @@
-"""`train`: a scene's planner and executor (or the behaviour-cloning baseline) from its dataset."""
+"""`train`: a scene's planner and executor (or the behaviour-cloning baseline) from its dataset.
+
+Under torchrun (`torchrun --nproc_per_node N -m dog_core train ...`) every process trains its share
+of each batch with DistributedDataParallel (`dog_core.training.distributed`); rank 0 alone writes
+the checkpoints and prints.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from typing import Literal
 
-from dog_core.commands.common import SceneFlags
+from dog_core.commands.common import DeviceFlags, SceneFlags
 from dog_core.errors import DogError
 from dog_core.worlds.registry import get_scene, load_dataset
 
 
 @dataclass
-class Train(SceneFlags):
+class Train(SceneFlags, DeviceFlags):
     """Train a scene's planner and executor."""
 
     out: str = ""
@@ -42,14 +47,10 @@ class Train(SceneFlags):
     quiet: bool = False
 
 
-def run(args: Train) -> int:
-    from dog_core.data.loader import union_of
-    from dog_core.training.train import BCTrainConfig, scene_defaults, train_bc, train_executor, train_planner
+def configs(args: Train):
+    """(the scene, the dataset id, the planner's, executor's and baseline's configs) the flags ask for."""
+    from dog_core.training.train import BCTrainConfig, scene_defaults
 
-    if not args.out:
-        raise DogError("train needs --out DIR (the checkpoint directory)")
-    if args.planner_only + args.executor_only + args.baseline > 1:
-        raise DogError("--planner-only, --executor-only and --baseline exclude each other")
     scene = get_scene(args.scene)
     dataset_id = args.dataset_id or scene.default_dataset_id
     common = {k: v for k, v in (("seed", args.seed), ("threads", args.threads)) if v is not None}
@@ -66,18 +67,42 @@ def run(args: Train) -> int:
         planner_cfg, loop=replace(planner_cfg.loop, **p_loop), unet=replace(planner_cfg.unet, **net), **shape
     )
     executor_cfg = replace(executor_cfg, loop=replace(executor_cfg.loop, **e_loop))
+    bc_cfg = BCTrainConfig()
+    return scene, dataset_id, planner_cfg, executor_cfg, replace(bc_cfg, loop=replace(bc_cfg.loop, **e_loop))
+
+
+def run(args: Train) -> int:
+    from dog_core.training.distributed import Placement
+
+    if not args.out:
+        raise DogError("train needs --out DIR (the checkpoint directory)")
+    if args.planner_only + args.executor_only + args.baseline > 1:
+        raise DogError("--planner-only, --executor-only and --baseline exclude each other")
+    chosen = configs(args)
+    placement = Placement.from_environment(args.device)
+    try:
+        return _train(args, *chosen, placement)
+    finally:
+        placement.close()
+
+
+def _train(args: Train, scene, dataset_id, planner_cfg, executor_cfg, bc_cfg, placement) -> int:
+    from dog_core.data.loader import union_of
+    from dog_core.training.train import train_bc, train_executor, train_planner
+
+    say = print if placement.is_main else (lambda *a, **k: None)
     dataset = union_of([load_dataset(i.strip()) for i in dataset_id.split(",") if i.strip()])
-    print(f"dataset {dataset.dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}")
+    where = f" on {placement.device}" + (f" x {placement.world_size} processes" if placement.distributed else "")
+    say(f"dataset {dataset.dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}{where}")
     jobs = [("planner", train_planner, planner_cfg), ("executor", train_executor, executor_cfg)]
     if args.baseline:
-        bc_cfg = BCTrainConfig()
-        jobs = [("bc", train_bc, replace(bc_cfg, loop=replace(bc_cfg.loop, **e_loop)))]
+        jobs = [("bc", train_bc, bc_cfg)]
     for name, train, cfg in jobs:
         if (name == "planner" and args.executor_only) or (name == "executor" and args.planner_only):
             continue
-        r = train(scene, dataset, cfg, args.out, progress=not args.quiet)
+        r = train(scene, dataset, cfg, args.out, progress=not args.quiet, placement=placement)
         tail = r.losses[-100:]
-        print(
+        say(
             f"{name}: {r.steps} steps (resumed from {r.resumed_from}), {r.seconds:.0f} s, "
             f"final loss {sum(tail) / max(len(tail), 1):.4f}"
         )

@@ -87,11 +87,20 @@ class GaussianDiffusion(nn.Module):
         """Forward noising: x_t = sqrt(abar_t) x0 + sqrt(1 - abar_t) noise."""
         return self.sqrt_abar[t][:, None, None] * x0 + self.sqrt_1m_abar[t][:, None, None] * noise
 
-    def loss(self, model: nn.Module, x0: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Mean squared error of the network's target on steps 1..H-1 (step 0 is inpainted)."""
+    def loss(
+        self,
+        model: nn.Module,
+        x0: torch.Tensor,
+        generator: torch.Generator | None = None,
+        rows: slice = slice(None),
+    ) -> torch.Tensor:
+        """Mean squared error of the network's target on steps 1..H-1 (step 0 is inpainted), over
+        the batch's `rows`: the diffusion steps and noise are drawn for the whole batch `x0` (on the
+        CPU generator), so each row's draw depends on the seed and its index alone."""
         b = x0.shape[0]
-        t = torch.randint(0, self.n_steps, (b,), generator=generator)
-        noise = torch.randn(x0.shape, generator=generator)
+        t = torch.randint(0, self.n_steps, (b,), generator=generator)[rows].to(x0.device)
+        noise = torch.randn(x0.shape, generator=generator)[rows].to(x0.device)
+        x0 = x0[rows]
         x_t = self.q_sample(x0, t, noise)
         x_t[:, 0] = x0[:, 0]
         pred = self._net(model, x_t, t)
@@ -106,7 +115,7 @@ class GaussianDiffusion(nn.Module):
     # -- sampling ----------------------------------------------------------------------------
     def x0_hat(self, model: nn.Module, x_t: torch.Tensor, t: int) -> torch.Tensor:
         """The denoised estimate of x_0 from x_t at step t (differentiable through the model)."""
-        tt = torch.full((x_t.shape[0],), t, dtype=torch.long)
+        tt = torch.full((x_t.shape[0],), t, dtype=torch.long, device=x_t.device)
         out = self._net(model, x_t, tt)
         if self.config.predict == "x0":
             return out
@@ -129,7 +138,7 @@ class GaussianDiffusion(nn.Module):
         coef_x0 = math.sqrt(abar_s) * (1 - alpha) / (1 - abar_t)
         coef_xt = math.sqrt(alpha) * (1 - abar_s) / (1 - abar_t)
         std = math.sqrt((1 - alpha) * (1 - abar_s) / (1 - abar_t))
-        noise = torch.randn(x_t.shape, generator=generator)
+        noise = torch.randn(x_t.shape, generator=generator).to(x_t.device)
         return coef_x0 * x0 + coef_xt * x_t + std * noise
 
     def ddim_step(self, x_t: torch.Tensor, x0: torch.Tensor, t: int, t_prev: int) -> torch.Tensor:
@@ -164,7 +173,7 @@ class GaussianDiffusion(nn.Module):
     ) -> torch.Tensor:
         """Plans [B, H, D] whose step 0 is `cond` [B, D] (all normalised), unguided."""
         schedule = self.timesteps(method, steps)
-        x = torch.randn((cond.shape[0], horizon, cond.shape[1]), generator=generator)
+        x = torch.randn((cond.shape[0], horizon, cond.shape[1]), generator=generator).to(cond.device)
         x[:, 0] = cond
         for k, t in enumerate(schedule):
             x0 = self.x0_hat(model, x, t)

@@ -87,9 +87,9 @@ def kinematic_residuals(x: torch.Tensor, sigma: torch.Tensor, cfg: KinematicConf
     """[B, H, P]: per pair, (Δp - mean v * k dt) in normalised position units over sigma; 0 at the end."""
     p_idx = [p for p, _ in cfg.pairs]
     v_idx = [v for _, v in cfg.pairs]
-    pos_half = torch.tensor(cfg.pos_half_range, dtype=x.dtype)
-    vel_half = torch.tensor(cfg.vel_half_range, dtype=x.dtype)
-    vel_mid = torch.tensor(cfg.vel_mid, dtype=x.dtype)
+    pos_half = torch.tensor(cfg.pos_half_range, dtype=x.dtype, device=x.device)
+    vel_half = torch.tensor(cfg.vel_half_range, dtype=x.dtype, device=x.device)
+    vel_mid = torch.tensor(cfg.vel_mid, dtype=x.dtype, device=x.device)
     p = x[..., p_idx]
     v = x[..., v_idx] * vel_half + vel_mid  # physical velocity
     dp = p[:, 1:] - p[:, :-1]  # normalised position units

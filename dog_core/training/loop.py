@@ -3,7 +3,9 @@
 Every `save_every` steps it writes the resumable state (`NAME.train.safetensors/.json`: weights,
 EMA, Adam moments, RNG states, step) and the deployable EMA checkpoint (`NAME.safetensors/.json`).
 Run it again with the same out dir and it resumes where the last save left off; the batches it
-then draws are the ones an uninterrupted run would have drawn.
+then draws are the ones an uninterrupted run would have drawn. Under torchrun each rank computes
+its share of every batch (`dog_core.training.distributed`); the result and the files are those of
+one process, so a run can resume with another number of processes or on another device.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from tqdm import tqdm
 
 from dog_core.errors import DogError
 from dog_core.models.checkpoint import code_version, load_checkpoint, save_checkpoint
+from dog_core.training.distributed import Placement
 
 
 @dataclass(frozen=True)
@@ -92,23 +95,34 @@ def _restore_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tens
     opt.load_state_dict(sd)
 
 
+LossFn = Callable[[nn.Module, np.random.Generator, torch.Generator, slice], torch.Tensor]
+"""`loss_fn(net, np_rng, torch_gen, rows)`: draws the step's whole batch from the generators (on
+the CPU, so that a seed gives the same batch on every device) and returns the mean loss of its
+`rows`, this process's share."""
+
+
 def train_loop(
     model: nn.Module,
-    loss_fn: Callable[[nn.Module, np.random.Generator, torch.Generator], torch.Tensor],
+    loss_fn: LossFn,
     config: LoopConfig,
     out_dir: str | Path,
     name: str,
     meta: dict[str, Any],
     progress: bool = True,
+    placement: Placement | None = None,
 ) -> LoopResult:
-    """Train `model` on `loss_fn(model, np_rng, torch_gen)` and save it as `out_dir/name`.
+    """Train `model` on `loss_fn` and save it as `out_dir/name` (rank 0 only).
 
-    `meta` (architecture, normaliser, data) goes into the deployable checkpoint's JSON.
+    `meta` (architecture, normaliser, data) goes into the deployable checkpoint's JSON. The model
+    runs on `placement.device`; under torchrun it is wrapped in DistributedDataParallel.
     """
+    placement = placement or Placement()
     out_dir = Path(out_dir)
     if config.threads:
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
+    model.to(placement.device)
+    rows = placement.rows(config.batch_size)
     ema = copy.deepcopy(model).eval()
     for p in ema.parameters():
         p.requires_grad_(False)
@@ -137,6 +151,8 @@ def train_loop(
         return LoopResult(steps=step, losses=losses, seconds=0.0, resumed_from=resumed_from)
 
     def save() -> None:
+        if not placement.is_main:
+            return
         opt_tensors, opt_scalars = _flatten_optimizer(opt)
         tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
         tensors |= {f"ema.{k}": v for k, v in ema.state_dict().items()}
@@ -163,14 +179,21 @@ def train_loop(
             },
         )
 
+    net = model
+    if placement.distributed:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(model, device_ids=[placement.device] if placement.device.type == "cuda" else None)
     t0 = time.perf_counter()
-    bar = tqdm(total=config.steps, initial=step, desc=f"train {name}", unit="step", disable=not progress)
+    shown = progress and placement.is_main
+    bar = tqdm(total=config.steps, initial=step, desc=f"train {name}", unit="step", disable=not shown)
     model.train()
     try:
         while step < config.steps:
-            loss = loss_fn(model, rng, gen)
-            if not torch.isfinite(loss):
-                raise DogError(f"training {name} diverged at step {step} (loss {loss.item()})")
+            loss = loss_fn(net, rng, gen, rows)
+            batch_loss = placement.mean(loss)
+            if not torch.isfinite(batch_loss):
+                raise DogError(f"training {name} diverged at step {step} (loss {batch_loss.item()})")
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if config.lr_final is not None:
@@ -184,7 +207,7 @@ def train_loop(
                     pe.mul_(decay).add_(pm.detach(), alpha=1 - decay)
                 for be, bm in zip(ema.buffers(), model.buffers()):
                     be.copy_(bm)
-            losses.append(float(loss.item()))
+            losses.append(float(batch_loss.item()))
             elapsed = time.perf_counter() - t0
             bar.update(1)
             if step % 20 == 0 or step == config.steps:
@@ -193,4 +216,5 @@ def train_loop(
                 save()
     finally:
         bar.close()
+    placement.barrier()  # the others wait for rank 0's files, so that what follows can read them
     return LoopResult(steps=step, losses=losses, seconds=time.perf_counter() - t0, resumed_from=resumed_from)

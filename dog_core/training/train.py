@@ -22,6 +22,7 @@ from dog_core.models.executor import ExecutorConfig, MLPExecutor
 from dog_core.models.kinematics import KinematicConfig
 from dog_core.models.normalizer import LimitsNormalizer
 from dog_core.models.unet import TemporalUnet, UnetConfig
+from dog_core.training.distributed import Placement
 from dog_core.training.loop import LoopConfig, LoopResult, train_loop
 from dog_core.worlds.base import Scene
 
@@ -78,9 +79,11 @@ def _prepare(scene: Scene, dataset: OfflineDataset) -> tuple[FlatEpisodes, Limit
 
 
 def train_planner(
-    scene: Scene, dataset: OfflineDataset, config: PlannerTrainConfig, out_dir: str | Path, progress: bool = True
+    scene: Scene, dataset: OfflineDataset, config: PlannerTrainConfig, out_dir: str | Path, progress: bool = True,
+    placement: Placement | None = None,
 ) -> LoopResult:
     """Fit the normaliser, then train the diffusion planner on windows of the dataset."""
+    placement = placement or Placement()
     flat, normalizer = _prepare(scene, dataset)
     windows = PlannerWindows(flat, config.horizon, config.stride)
     torch.manual_seed(config.loop.seed)
@@ -95,10 +98,12 @@ def train_planner(
     diffusion = GaussianDiffusion(config.diffusion, kinematics)
     states = normalizer.normalize(torch.from_numpy(flat.states))
 
-    def loss_fn(net, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
+    states, diffusion = states.to(placement.device), diffusion.to(placement.device)
+
+    def loss_fn(net, rng: np.random.Generator, gen: torch.Generator, rows: slice) -> torch.Tensor:
         which = rng.integers(len(windows), size=config.loop.batch_size)
-        x0 = states[torch.from_numpy(windows.indices(which))]
-        return diffusion.loss(net, x0, generator=gen)
+        x0 = states[torch.from_numpy(windows.indices(which)).to(placement.device)]
+        return diffusion.loss(net, x0, generator=gen, rows=rows)
 
     meta = {
         "kind": "planner",
@@ -112,7 +117,7 @@ def train_planner(
         "seed": config.loop.seed,
         "parameters": sum(p.numel() for p in model.parameters()),
     }
-    return train_loop(model, loss_fn, config.loop, out_dir, "planner", meta, progress=progress)
+    return train_loop(model, loss_fn, config.loop, out_dir, "planner", meta, progress=progress, placement=placement)
 
 
 def has_kinematic_pairs(scene: Scene) -> bool:
@@ -143,9 +148,11 @@ def scene_defaults(scene: Scene) -> tuple[PlannerTrainConfig, ExecutorTrainConfi
 
 
 def train_executor(
-    scene: Scene, dataset: OfflineDataset, config: ExecutorTrainConfig, out_dir: str | Path, progress: bool = True
+    scene: Scene, dataset: OfflineDataset, config: ExecutorTrainConfig, out_dir: str | Path, progress: bool = True,
+    placement: Placement | None = None,
 ) -> LoopResult:
     """Train the HER-style executor on (s, a, s') pairs with Δ ~ Uniform(1..T_a)."""
+    placement = placement or Placement()
     flat, normalizer = _prepare(scene, dataset)
     ex = config.executor
     if ex.state_dim != scene.state_dim or ex.action_dim != len(scene.action_dims):
@@ -154,11 +161,10 @@ def train_executor(
     torch.manual_seed(config.loop.seed)
     model = MLPExecutor(ex)
 
-    def loss_fn(net, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
-        s, a, s_next, _ = pairs.sample(config.loop.batch_size, rng)
-        s_n = normalizer.normalize(torch.from_numpy(s))
-        s2_n = normalizer.normalize(torch.from_numpy(s_next))
-        return (net(s_n, s2_n) - torch.from_numpy(a)).pow(2).mean()
+    def loss_fn(net, rng: np.random.Generator, gen: torch.Generator, rows: slice) -> torch.Tensor:
+        drawn = pairs.sample(config.loop.batch_size, rng)
+        s, a, s_next = (torch.from_numpy(v[rows]).to(placement.device) for v in drawn[:3])
+        return (net(normalizer.normalize(s), normalizer.normalize(s_next)) - a).pow(2).mean()
 
     meta = {
         "kind": "executor",
@@ -167,7 +173,7 @@ def train_executor(
         "reach": pairs.reach().tolist(),
         "seed": config.loop.seed,
     }
-    return train_loop(model, loss_fn, config.loop, out_dir, "executor", meta, progress=progress)
+    return train_loop(model, loss_fn, config.loop, out_dir, "executor", meta, progress=progress, placement=placement)
 
 
 @dataclass(frozen=True)
@@ -179,9 +185,11 @@ class BCTrainConfig:
 
 
 def train_bc(
-    scene: Scene, dataset: OfflineDataset, config: BCTrainConfig, out_dir: str | Path, progress: bool = True
+    scene: Scene, dataset: OfflineDataset, config: BCTrainConfig, out_dir: str | Path, progress: bool = True,
+    placement: Placement | None = None,
 ) -> LoopResult:
     """Regress the dataset's actions on its states (the reward table's baseline)."""
+    placement = placement or Placement()
     flat, normalizer = _prepare(scene, dataset)
     cfg = replace(config.bc, state_dim=scene.state_dim, action_dim=len(scene.action_dims))
     pairs = ExecutorSamples(flat, 1)  # only its states that have an action are used
@@ -190,9 +198,12 @@ def train_bc(
     torch.manual_seed(config.loop.seed)
     model = BCNet(cfg)
 
-    def loss_fn(net, rng: np.random.Generator, gen: torch.Generator) -> torch.Tensor:
-        idx = torch.from_numpy(pairs.sources[rng.integers(len(pairs.sources), size=config.loop.batch_size)])
+    states, actions = states.to(placement.device), actions.to(placement.device)
+
+    def loss_fn(net, rng: np.random.Generator, gen: torch.Generator, rows: slice) -> torch.Tensor:
+        idx = torch.from_numpy(pairs.sources[rng.integers(len(pairs.sources), size=config.loop.batch_size)][rows])
+        idx = idx.to(placement.device)
         return (net(states[idx]) - actions[idx]).pow(2).mean()
 
     meta = {"kind": "bc", **_data_meta(scene, dataset, normalizer), "bc": cfg.to_dict(), "seed": config.loop.seed}
-    return train_loop(model, loss_fn, config.loop, out_dir, "bc", meta, progress=progress)
+    return train_loop(model, loss_fn, config.loop, out_dir, "bc", meta, progress=progress, placement=placement)
