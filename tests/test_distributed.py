@@ -109,7 +109,9 @@ def test_a_wrong_split_is_caught_by_the_tolerance(ddp_env, tmp_path, monkeypatch
 
 def test_two_nodes_on_loopback_then_resumed(ddp_env):
     """`--nnodes 2` with c10d rendezvous on 127.0.0.1 (two torchrun agents, one process each) for
-    20 steps; then a two-process run resumes it to 30: the curve is the one-process run's."""
+    20 steps; then a two-process run resumes it to 30: the curve is that of one process run and
+    resumed the same way (the learning rate's cosine spans the steps asked for, so a run resumed to
+    more steps is not an uninterrupted one)."""
     root, env = ddp_env
     out, port = root / "nodes", _free_port()
     rdzv = ["--nnodes", "2", "--nproc_per_node", "1", "--rdzv_backend", "c10d", "--rdzv_id", "dog-test"]
@@ -133,7 +135,10 @@ def test_two_nodes_on_loopback_then_resumed(ddp_env):
     resume = _torchrun(["--standalone", "--nproc_per_node", "2"]) + args[:-1] + ["30"]
     done = subprocess.run(resume, env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0 and "resumed from 20" in done.stdout, done.stderr[-3000:]
-    np.testing.assert_allclose(_losses(out), _losses(_single_run(root, env)), rtol=RTOL)
+    one = root / "one_resumed"
+    _single(root, env, one, ["--planner-only", "--planner-steps", "20"])
+    _single(root, env, one, ["--planner-only", "--planner-steps", "30"])
+    np.testing.assert_allclose(_losses(out), _losses(one), rtol=RTOL)
 
 
 def test_a_missing_device_is_refused_in_one_line(ddp_env):
