@@ -15,16 +15,19 @@ from pathlib import Path
 
 import viser
 
+from dog_core.devices import resolve_device
 from dog_core.errors import DogError
 from dog_core.language import EndpointConfig
 from dog_core.models.executor import load_executor
+from dog_core.planning.batching import PlanBatcher
+from dog_core.planning.guided import Plan, sample_plans
 from dog_core.planning.planner import TRAIN_HINT, DiffusionPlanner
 from dog_core.recording import RerunRecorder
 from dog_core.worlds.registry import DEFAULT_SCENE, World, get_world, worlds
 from playground.session import Session
 
 
-def load_models(directory, hint: str):
+def load_models(directory, hint: str, device=None):
     """The planner and executor, loaded on a short-lived thread so that the main thread never runs a
     torch op. Why: once the main thread has entered one of torch's OpenMP (libgomp) parallel regions,
     torch on every other thread runs ~2.5x slower here, and the sessions plan on worker threads
@@ -32,7 +35,10 @@ def load_models(directory, hint: str):
     thread, against 150-200 ms without; docs/benchmarks.md)."""
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="load-models") as pool:
         return pool.submit(
-            lambda: (DiffusionPlanner.load(directory, hint=hint), load_executor(directory, hint=hint))
+            lambda: (
+                DiffusionPlanner.load(directory, hint=hint, device=device),
+                load_executor(directory, hint=hint, device=device),
+            )
         ).result()
 
 
@@ -54,6 +60,11 @@ class PlaygroundConfig:
     """Where the UI's Record toggle writes its timestamped files."""
     threads: int | None = None
     """torch's intra-op threads for planning; None: one per core but one, left to the browser (`default_threads`)."""
+    device: str = "auto"
+    """Where the networks run: auto (CUDA when there, else the CPU), cpu, cuda, cuda:N or mps."""
+    batch_replans: bool = True
+    """Gather the replans that every tab asks for at once into one network call
+    (`dog_core.planning.batching`); --no-batch-replans serves them one at a time."""
     shadows: bool = False
     """Let the default lights cast shadows. Off by default: a page rendered without a GPU (chromium
     falls back to software WebGL) spends ~60 ms more per frame on the shadow passes (docs/benchmarks.md)."""
@@ -111,6 +122,9 @@ class Shared:
     planner: object
     executor: object
     plan_lock: threading.Lock
+    sampler: Callable[..., Plan]
+    """What the tabs' agents replan with: the server's `PlanBatcher.sample`, or `sample_plans`
+    under `plan_lock` with --no-batch-replans."""
     make_recorder: Callable[..., RerunRecorder]
     """Opens a recorder of this world at a path, with a recording name."""
     rollouts_dir: Path
@@ -138,6 +152,8 @@ class Playground:
         """What the sessions closed so far did (`summary()` adds the open ones)."""
         self._stopped = False
         self._plan_lock = threading.Lock()  # one model call at a time, whichever scene
+        self.device = resolve_device(config.device)
+        self.batcher = PlanBatcher(lock=self._plan_lock) if config.batch_replans else None
         self._models: dict[str, Shared] = {}
         self._models_lock = threading.Lock()
         self.shared = self.shared_for(config.scene)
@@ -167,7 +183,7 @@ class Playground:
             own = config.checkpoint if config.checkpoint and scene == config.scene else None
             directory = own or world.scene.playground_checkpoint_dir
             hint = TRAIN_HINT.format(scene=scene, dataset=world.scene.default_dataset_id, out=directory)
-            planner, executor = load_models(directory, hint)
+            planner, executor = load_models(directory, hint, self.device)
 
             def make_recorder(path: Path, name: str, blueprint=True, world=world, planner=planner) -> RerunRecorder:
                 return world.recorder(path, planner.checkpoint_id, name, blueprint=blueprint)
@@ -177,6 +193,7 @@ class Playground:
                 planner=planner,
                 executor=executor,
                 plan_lock=self._plan_lock,
+                sampler=self.batcher.sample if self.batcher is not None else self._one_at_a_time,
                 make_recorder=make_recorder,
                 rollouts_dir=Path(config.rollouts_dir),
                 recordings_dir=Path(config.recordings_dir),
@@ -278,7 +295,14 @@ class Playground:
             self._retire(s)
         if self.shared.recorder is not None:
             self.shared.recorder.close()
+        if self.batcher is not None:
+            self.batcher.close()
         self.server.stop()
+
+    def _one_at_a_time(self, *args, **kwargs) -> Plan:
+        """`sample_plans` under the plan lock: each tab's replan its own network call."""
+        with self._plan_lock:
+            return sample_plans(*args, **kwargs)
 
 
 def session_counts(session: Session) -> dict[str, int]:

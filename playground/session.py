@@ -189,8 +189,9 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
             self._show_plan(plan, self.view.anchor())
 
     def _new_agent(self) -> Agent:
-        planner = self.shared.planner
-        return Agent(planner, self._actor(), self.view.goal(), self.settings(), self.agent_config())
+        agent = Agent(self.shared.planner, self._actor(), self.view.goal(), self.settings(), self.agent_config())
+        agent.sampler = self.shared.sampler  # the server's: tabs replanning together share a network call
+        return agent
 
     def _new_batch(self, state: np.ndarray | None) -> None:
         """A 1-episode batch with the solid obstacles in force: from the start, or from `state`."""
@@ -247,8 +248,7 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
             return  # a newer request supersedes this one; its own plan follows
         warm = self.running and agent.config.warm_start
         seed = int(self._seeds.integers(2**31))  # kept, so the unguided overlay can start from the same noise
-        with self.shared.plan_lock:  # the model is shared; torch threads are better used by one call
-            plan = agent.plan(state[None], step, history=history, seed=seed, warm=warm)
+        plan = agent.plan(state[None], step, history=history, seed=seed, warm=warm)  # shared.sampler locks
         with self.lock:
             if self.agent is not agent:  # Reset while it was planning: the plan is for a finished episode
                 return

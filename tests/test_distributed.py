@@ -69,7 +69,9 @@ def test_two_process_torchrun_matches_one_process(ddp_env):
     root, env = ddp_env
     single, ddp = _single_run(root, env), root / "ddp"
     run = _torchrun(["--standalone", "--nproc_per_node", "2"])
-    out = subprocess.run(run + [*TINY, "--device", "cpu", "--out", str(ddp)], env=env, capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        run + [*TINY, "--device", "cpu", "--out", str(ddp)], env=env, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.count("planner: 30 steps") == 1, out.stdout  # rank 0 alone prints
     assert "x 2 processes" in out.stdout
@@ -128,7 +130,7 @@ def test_two_nodes_on_loopback_then_resumed(ddp_env):
         for k in range(2)
     ]
     outputs = [p.communicate(timeout=300) for p in nodes]
-    for p, (o, e) in zip(nodes, outputs):
+    for p, (_, e) in zip(nodes, outputs):
         assert p.returncode == 0, e[-3000:]
     assert "x 2 processes" in "".join(o for o, _ in outputs)
     assert len(_losses(out)) == 20

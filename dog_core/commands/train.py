@@ -93,7 +93,9 @@ def _train(args: Train, scene, dataset_id, planner_cfg, executor_cfg, bc_cfg, pl
     say = print if placement.is_main else (lambda *a, **k: None)
     dataset = union_of([load_dataset(i.strip()) for i in dataset_id.split(",") if i.strip()])
     where = f" on {placement.device}" + (f" x {placement.world_size} processes" if placement.distributed else "")
-    say(f"dataset {dataset.dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}{where}")
+    say(
+        f"dataset {dataset.dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}{where}"
+    )
     jobs = [("planner", train_planner, planner_cfg), ("executor", train_executor, executor_cfg)]
     if args.baseline:
         jobs = [("bc", train_bc, bc_cfg)]

@@ -42,7 +42,7 @@ class GoalBatch:
     def term_energies(self, traj: torch.Tensor, history: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         names = list(dict.fromkeys(n for g in self.goals for n in g.names))
         n = len(traj) // len(self.goals)
-        out = {name: torch.full((len(traj),), float("nan"), dtype=traj.dtype) for name in names}
+        out = {name: torch.full((len(traj),), float("nan"), dtype=traj.dtype, device=traj.device) for name in names}
         for e, (g, x, h) in enumerate(self._chunks(traj, history)):
             for name, v in g.term_energies(x, h).items():
                 out[name][e * n : (e + 1) * n] = v

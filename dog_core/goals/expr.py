@@ -79,14 +79,14 @@ class _Compiler:
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
                 raise self.fail(node, "only numbers are allowed as constants")
             value = float(node.value)
-            return lambda env: torch.tensor(value)
+            return lambda env: torch.tensor(value, device=_device(env))
         if isinstance(node, ast.Name):
             if node.id in self.dims:
                 name = node.id
                 return lambda env: env[name]
             if node.id in CONSTANTS:
                 value = CONSTANTS[node.id]
-                return lambda env: torch.tensor(value)
+                return lambda env: torch.tensor(value, device=_device(env))
             raise self.fail(node, f"unknown name (state dims: {', '.join(self.dims)}; constants: pi, e)")
         if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
             inner = self.compile(node.operand, d)
@@ -212,3 +212,8 @@ def compile_expression(text: str, dims: tuple[str, ...]) -> Callable[[Tensor], T
         return out
 
     return energy
+
+
+def _device(env: dict) -> torch.device | None:
+    """The device the plan's dims are on (a constant is made there)."""
+    return next(iter(env.values())).device if env else None

@@ -92,7 +92,7 @@ class Goal:
 
     def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
         """The weighted total [B] (zeros for an empty goal)."""
-        total = torch.zeros(traj.shape[0], dtype=traj.dtype)
+        total = torch.zeros(traj.shape[0], dtype=traj.dtype, device=traj.device)
         for t in self.terms:
             if t.weight != 0.0:
                 total = total + t.weight * t.energy(traj, history)
@@ -100,7 +100,7 @@ class Goal:
 
     def excludes(self, traj: Tensor) -> Tensor:
         """Whether each plan [B, H, D] breaks any weighted term's hard limit (`GoalTerm.excludes`)."""
-        out = torch.zeros(traj.shape[0], dtype=torch.bool)
+        out = torch.zeros(traj.shape[0], dtype=torch.bool, device=traj.device)
         for t in self.terms:
             if t.weight != 0.0 and (hit := t.excludes(traj)) is not None:
                 out |= hit

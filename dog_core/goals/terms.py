@@ -142,7 +142,7 @@ class Reach(GoalTerm):
         if self._metric is not None:
             sq = self._metric(traj[..., self._idx]) ** 2  # [B, H]
         else:
-            sq = ((traj[..., self._idx] - self._val.to(traj.dtype)) ** 2).sum(-1)  # [B, H]
+            sq = ((traj[..., self._idx] - self._val.to(traj)) ** 2).sum(-1)  # [B, H]
         if self.at == "mean":
             return sq.mean(dim=1)
         return sq[:, -1] if self.at == "end" else sq.min(dim=1).values
@@ -283,7 +283,7 @@ class Direction(GoalTerm):
 
     def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
         xy = traj[..., self._idx]
-        progress = ((xy - xy[:, :1]) * self._u.to(traj.dtype)).sum(-1)  # [B, H]
+        progress = ((xy - xy[:, :1]) * self._u.to(traj)).sum(-1)  # [B, H]
         return -(progress[:, -1] if self.at == "end" else progress.mean(1))
 
     def params_spec(self) -> str:
@@ -326,9 +326,12 @@ class Avoid(GoalTerm):
     def signed_distance(self, xy: Tensor) -> Tensor:
         s = self.shape
         if isinstance(s, Circle):
-            return torch.sqrt(((xy - torch.tensor([s.cx, s.cy], dtype=xy.dtype)) ** 2).sum(-1) + 1e-12) - s.r
-        c = torch.tensor([(s.x0 + s.x1) / 2, (s.y0 + s.y1) / 2], dtype=xy.dtype)
-        h = torch.tensor([(s.x1 - s.x0) / 2, (s.y1 - s.y0) / 2], dtype=xy.dtype)
+            return (
+                torch.sqrt(((xy - torch.tensor([s.cx, s.cy], dtype=xy.dtype, device=xy.device)) ** 2).sum(-1) + 1e-12)
+                - s.r
+            )
+        c = torch.tensor([(s.x0 + s.x1) / 2, (s.y0 + s.y1) / 2], dtype=xy.dtype, device=xy.device)
+        h = torch.tensor([(s.x1 - s.x0) / 2, (s.y1 - s.y0) / 2], dtype=xy.dtype, device=xy.device)
         q = (xy - c).abs() - h
         outside = torch.sqrt((q.clamp(min=0) ** 2).sum(-1) + 1e-12) * (q.max(-1).values > 0)
         return outside + q.max(-1).values.clamp(max=0)
@@ -340,7 +343,7 @@ class Avoid(GoalTerm):
             return (torch.relu(self.margin - sd) ** 2).sum(1)
         s = self.shape
         centre = (s.cx, s.cy) if isinstance(s, Circle) else ((s.x0 + s.x1) / 2, (s.y0 + s.y1) / 2)
-        dist = torch.sqrt(((xy - torch.tensor(centre, dtype=xy.dtype)) ** 2).sum(-1) + 1e-12)
+        dist = torch.sqrt(((xy - torch.tensor(centre, dtype=xy.dtype, device=xy.device)) ** 2).sum(-1) + 1e-12)
         return (-dist * (sd < 0)).sum(1)
 
     def excludes(self, traj: Tensor) -> Tensor:
@@ -380,7 +383,7 @@ class Follow(GoalTerm):
 
     def energy(self, traj: Tensor, history: Tensor | None = None) -> Tensor:
         xy = traj[..., self._idx][:, :, None, :]  # [B, H, 1, 2]
-        a, b = self._a.to(traj.dtype), self._b.to(traj.dtype)
+        a, b = self._a.to(traj), self._b.to(traj)
         ab = b - a
         t = (((xy - a) * ab).sum(-1) / (ab * ab).sum(-1).clamp(min=1e-12)).clamp(0, 1)
         nearest = a + t[..., None] * ab

@@ -56,12 +56,18 @@ class BCPolicy:
     def __init__(self, model: BCNet, normalizer: LimitsNormalizer) -> None:
         self.model, self.normalizer = model.eval(), normalizer
 
+    @property
+    def device(self) -> torch.device:
+        return next(self.model.parameters()).device
+
     @torch.no_grad()
     def act(self, state: torch.Tensor) -> torch.Tensor:
-        return self.model(self.normalizer.normalize(state.float())).clamp(-1.0, 1.0)
+        """Actions on `state`'s device (the network runs on its own: one transfer each way)."""
+        out = self.model(self.normalizer.normalize(state.float().to(self.device))).clamp(-1.0, 1.0)
+        return out.to(state.device)
 
 
-def load_bc(directory: str | Path, hint: str = "") -> BCPolicy:
+def load_bc(directory: str | Path, hint: str = "", device: torch.device | str | None = None) -> BCPolicy:
     """The behaviour-cloning policy in `directory/bc.safetensors/.json`."""
     from dog_core.models.checkpoint import load_checkpoint, load_into
 
@@ -76,4 +82,4 @@ def load_bc(directory: str | Path, hint: str = "") -> BCPolicy:
         raise DogError(f"{meta_path} is missing or has a bad field: {e}") from None
     model = BCNet(config)
     load_into(model, tensors, Path(directory) / "bc.safetensors")
-    return BCPolicy(model, normalizer)
+    return BCPolicy(model.to(device or "cpu"), normalizer)

@@ -124,12 +124,19 @@ class GaussianDiffusion(nn.Module):
         return (x_t - self.sqrt_1m_abar[t] * out) / self.sqrt_abar[t]
 
     def ddpm_step(
-        self, x_t: torch.Tensor, x0: torch.Tensor, t: int, t_prev: int, generator: torch.Generator | None
+        self,
+        x_t: torch.Tensor,
+        x0: torch.Tensor,
+        t: int,
+        t_prev: int,
+        generator: torch.Generator | None,
+        noise: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Ancestral step t -> t_prev (t_prev = -1: the clean sample) from q(x_{t_prev} | x_t, x0_hat).
 
         With t_prev = t - 1 this is DDPM's step; with a sparser schedule it is the same posterior
         over the skipped interval (Nichol & Dhariwal's respacing), so DDPM can run fewer steps.
+        `noise` (shaped as x_t), if given, is used instead of a draw from `generator`.
         """
         if t_prev < 0:
             return x0
@@ -138,7 +145,8 @@ class GaussianDiffusion(nn.Module):
         coef_x0 = math.sqrt(abar_s) * (1 - alpha) / (1 - abar_t)
         coef_xt = math.sqrt(alpha) * (1 - abar_s) / (1 - abar_t)
         std = math.sqrt((1 - alpha) * (1 - abar_s) / (1 - abar_t))
-        noise = torch.randn(x_t.shape, generator=generator).to(x_t.device)
+        if noise is None:
+            noise = torch.randn(x_t.shape, generator=generator).to(x_t.device)
         return coef_x0 * x0 + coef_xt * x_t + std * noise
 
     def ddim_step(self, x_t: torch.Tensor, x0: torch.Tensor, t: int, t_prev: int) -> torch.Tensor:

@@ -80,20 +80,27 @@ class LearnedExecutor:
         the data never moved (reach 0) stays at the state's value."""
         if self.reach is None:
             return waypoint
-        reach = self.reach.to(state.dtype)
+        reach = self.reach.to(dtype=state.dtype, device=state.device)
         step = torch.where(reach > 0, waypoint - state, torch.zeros_like(state))
         over = (step.abs() / reach.clamp(min=torch.finfo(state.dtype).tiny)).amax(dim=-1, keepdim=True)  # > 1: too far
         return state + step / over.clamp(min=1.0)
 
+    @property
+    def device(self) -> torch.device:
+        return next(self.model.parameters()).device
+
     @torch.no_grad()
     def act(self, state: torch.Tensor, waypoint: torch.Tensor) -> torch.Tensor:
-        state, waypoint = state.float(), waypoint.float()
+        """Actions [B, A] on `state`'s device; the network runs on its own (one transfer each way
+        for the whole batch)."""
+        home = state.device
+        state, waypoint = state.float().to(self.device), waypoint.float().to(self.device)
         s = self.normalizer.normalize(state)
         w = self.normalizer.normalize(self.reachable(state, waypoint))
-        return self.model(s, w).clamp(-1.0, 1.0)
+        return self.model(s, w).clamp(-1.0, 1.0).to(home)
 
 
-def load_executor(directory: str | Path, hint: str = "") -> LearnedExecutor:
+def load_executor(directory: str | Path, hint: str = "", device: torch.device | str | None = None) -> LearnedExecutor:
     """The trained executor in `directory/executor.safetensors/.json`."""
     from dog_core.models.checkpoint import load_checkpoint, load_into
 
@@ -113,4 +120,4 @@ def load_executor(directory: str | Path, hint: str = "") -> LearnedExecutor:
         raise DogError(f"{meta_path} is missing or has a bad field: {e}") from None
     model = MLPExecutor(config)
     load_into(model, tensors, Path(directory) / "executor.safetensors")
-    return LearnedExecutor(model, normalizer, reach)
+    return LearnedExecutor(model.to(device or "cpu"), normalizer, reach)

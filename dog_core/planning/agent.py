@@ -197,6 +197,9 @@ class Agent:
         self._planned_version = -1
         self.last_plan: Plan | None = None
         self._followed: tuple[np.ndarray, int] | None = None  # chosen plans [E, H, D], env step planned at
+        self.sampler: Callable[..., Plan] = sample_plans
+        """What `plan` samples with: `sample_plans`, or a shared `PlanBatcher.sample` that gathers
+        the replans of several agents (playground tabs) into one network call."""
 
     # -- the steps ---------------------------------------------------------------------------
     def set_goal(self, goal: Goal) -> None:
@@ -247,7 +250,7 @@ class Agent:
             if last.plans.shape[:2] == (len(states), settings.samples):
                 init = warm_start_plans(last.plans, t - planned_at, self.planner.stride, states, *self.pairs)
         hist = torch.from_numpy(np.nan_to_num(history)) if goal.needs_history and history is not None else None
-        plan = sample_plans(self.planner, goal, states, settings, seed=seed, history=hist, init=init)
+        plan = self.sampler(self.planner, goal, states, settings, seed=seed, history=hist, init=init)
         plan.goal_version = version
         return plan
 

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from dog_core.errors import DogError
+from dog_core.goals.batch import GoalBatch
 from dog_core.goals.goal import Goal
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.planning.selection import choose, torn, velocity_limits
@@ -127,9 +128,53 @@ def _normalise_grad(grad: torch.Tensor, settings: SamplerSettings) -> torch.Tens
     return grad * (settings.clip / norms.clamp(min=settings.clip))
 
 
+@dataclass
+class PlanRequest:
+    """One caller's share of a batched sampler call (`sample_batch`): its goal, start states
+    [E, D] (or [D]), noise seed, and its history and warm-start plans if any (as `sample_plans`)."""
+
+    goal: Goal | GoalBatch
+    starts: np.ndarray
+    seed: int | None = 0
+    history: torch.Tensor | None = None
+    init: np.ndarray | None = None
+
+    def batch_key(self) -> tuple[bool, bool]:
+        """Requests with the same key (and settings) can share a network call: warm or cold run
+        different reverse steps, and histories of other lengths do not stack."""
+        return self.init is not None, self.history is not None
+
+
+def _start_states(planner: DiffusionPlanner, starts) -> np.ndarray:
+    s = np.atleast_2d(np.asarray(starts, dtype=np.float32))
+    if s.shape[1] == 2 and planner.state_dim == 4:
+        s = np.concatenate([s, np.zeros((len(s), 2), np.float32)], axis=1)
+    if s.ndim != 2 or s.shape[1] != planner.state_dim or not np.isfinite(s).all():
+        raise DogError(f"start states must be {planner.state_dim} finite numbers each, got shape {s.shape}")
+    return s
+
+
+def _goal_names(goal: Goal | GoalBatch) -> set[str]:
+    return {n for g in (goal.goals if isinstance(goal, GoalBatch) else [goal]) for n in g.names}
+
+
+class _Noise:
+    """Each request's noise from its own seed, in blocks of its rows: a request gets the numbers
+    it would get sampled alone, whichever others share the call. Drawn on the CPU, so that a seed
+    gives one plan on any device."""
+
+    def __init__(self, seeds: list[int | None], rows: list[int], device: torch.device) -> None:
+        self.gens = [torch.Generator().manual_seed(s) if s is not None else None for s in seeds]
+        self.rows, self.device = rows, device
+
+    def draw(self, per_row: tuple[int, ...]) -> torch.Tensor:
+        blocks = [torch.randn((r, *per_row), generator=g) for g, r in zip(self.gens, self.rows)]
+        return (blocks[0] if len(blocks) == 1 else torch.cat(blocks)).to(self.device)
+
+
 def sample_plans(
     planner: DiffusionPlanner,
-    goal: Goal,
+    goal: Goal | GoalBatch,
     starts: np.ndarray,
     settings: SamplerSettings,
     seed: int | None = 0,
@@ -146,16 +191,45 @@ def sample_plans(
     reverse step (physical, [E, N, H, D], from the starting noise to the returned plans), so that a
     viewer can show the denoising; None (the default) records nothing.
     """
+    (out,) = sample_batch(planner, [PlanRequest(goal, starts, seed, history, init)], settings, trace)
+    if isinstance(out, DogError):
+        raise out
+    return out
+
+
+def sample_batch(
+    planner: DiffusionPlanner,
+    requests: list[PlanRequest],
+    settings: SamplerSettings,
+    trace: list[np.ndarray] | None = None,
+) -> list[Plan | DogError]:
+    """`sample_plans` for several callers in one network call per reverse step: each request's
+    plans, or the DogError that is its alone (its goal not finite for any of its plans). Requests
+    must share `batch_key()`; a request gets the plans it would get alone, up to float round-off
+    of the larger batch."""
     t0 = time.perf_counter()
-    s = np.atleast_2d(np.asarray(starts, dtype=np.float32))
-    if s.shape[1] == 2 and planner.state_dim == 4:
-        s = np.concatenate([s, np.zeros((len(s), 2), np.float32)], axis=1)
-    if s.shape[1] != planner.state_dim or not np.isfinite(s).all():
-        raise DogError(f"start states must be {planner.state_dim} finite numbers each, got shape {s.shape}")
+    if not requests or len({r.batch_key() for r in requests}) != 1:
+        raise DogError("a batched sampler call needs requests that are all warm or all cold, with or without history")
+    starts = [_start_states(planner, r.starts) for r in requests]
+    sizes = [len(x) for x in starts]
+    s = np.concatenate(starts)
     n_starts, n = len(s), settings.samples
+    if len(requests) == 1:
+        goal, history, init = requests[0].goal, requests[0].history, requests[0].init
+    else:
+        per_start = [
+            g
+            for r, e in zip(requests, sizes)
+            for g in (r.goal.goals if isinstance(r.goal, GoalBatch) else [r.goal] * e)
+        ]
+        goal = GoalBatch(per_start)
+        history = _stacked_history(requests, sizes)
+        init = None if requests[0].init is None else np.concatenate([np.asarray(r.init, np.float32) for r in requests])
     diffusion, model, norm = planner.diffusion, planner.model, planner.normalizer
-    gen = torch.Generator().manual_seed(seed) if seed is not None else None
-    cond = norm.normalize(torch.from_numpy(s)).repeat_interleave(n, dim=0)
+    device = planner.device
+    noise = _Noise([r.seed for r in requests], [e * n for e in sizes], device)
+    starts_t = torch.from_numpy(s).to(device)
+    cond = norm.normalize(starts_t).repeat_interleave(n, dim=0)
     schedule = diffusion.timesteps(settings.method, settings.steps)
     if init is not None:
         t_warm = settings.warm_fraction * (diffusion.n_steps - 1)
@@ -164,7 +238,9 @@ def sample_plans(
     n_guided = int(round(settings.guide_fraction * len(schedule)))
     guided_from = len(schedule) - n_guided
     guide = settings.scale > 0 and goal.terms and n_guided > 0
-    bad = torch.zeros(len(cond), dtype=torch.bool)
+    bad = torch.zeros(len(cond), dtype=torch.bool, device=device)
+    if history is not None:
+        history = history.to(device)
     if history is not None and history.dim() == 3:  # one history per start: repeat it per sample
         if len(history) != n_starts:
             raise DogError(f"history holds {len(history)} episodes for {n_starts} start states")
@@ -194,7 +270,7 @@ def sample_plans(
         grad[:, 0] = 0.0
         return x0.detach(), grad
 
-    x = torch.randn((len(cond), planner.horizon, planner.state_dim), generator=gen)
+    x = noise.draw((planner.horizon, planner.state_dim))
     if init is not None:
         init = np.asarray(init, dtype=np.float32)
         if init.shape != (n_starts, n, planner.horizon, planner.state_dim) or not np.isfinite(init).all():
@@ -202,18 +278,18 @@ def sample_plans(
                 f"warm-start plans must be finite, shaped {(n_starts, n, planner.horizon, planner.state_dim)}; "
                 f"got {init.shape}"
             )
-        x0_init = norm.normalize(torch.from_numpy(init.reshape(-1, planner.horizon, planner.state_dim)))
+        x0_init = norm.normalize(torch.from_numpy(init.reshape(-1, planner.horizon, planner.state_dim)).to(device))
         t = schedule[0]
         x = diffusion.sqrt_abar[t] * x0_init.clamp(-1.0, 1.0) + diffusion.sqrt_1m_abar[t] * x
     x[:, 0] = cond
 
     def physical(x: torch.Tensor) -> torch.Tensor:
         phys = norm.unnormalize(x.clamp(-1.0, 1.0) if diffusion.config.clip_denoised else x)
-        phys[:, 0] = torch.from_numpy(s).repeat_interleave(n, dim=0)
+        phys[:, 0] = starts_t.repeat_interleave(n, dim=0)
         return phys
 
     if trace is not None:
-        trace.append(physical(x).reshape(n_starts, n, planner.horizon, planner.state_dim).numpy())
+        trace.append(physical(x).reshape(n_starts, n, planner.horizon, planner.state_dim).cpu().numpy())
     for k, t in enumerate(schedule):
         guided = bool(guide) and k >= guided_from
         step = settings.scale * _step_factor(settings, float(diffusion.sqrt_1m_abar[t]), first_std)
@@ -226,14 +302,15 @@ def sample_plans(
         x0, grad = denoise(x, t, guided)
         t_prev = schedule[k + 1] if k + 1 < len(schedule) else -1
         if settings.method == "ddpm":
-            x = diffusion.ddpm_step(x, x0, t, t_prev, gen)
+            fresh = noise.draw(tuple(x.shape[1:])) if t_prev >= 0 else None
+            x = diffusion.ddpm_step(x, x0, t, t_prev, None, noise=fresh)
         else:
             x = diffusion.ddim_step(x, x0, t, t_prev)
         if grad is not None:
             x = x - step * grad
         x[:, 0] = cond
         if trace is not None:
-            trace.append(physical(x).reshape(n_starts, n, planner.horizon, planner.state_dim).numpy())
+            trace.append(physical(x).reshape(n_starts, n, planner.horizon, planner.state_dim).cpu().numpy())
 
     phys = physical(x)
     with torch.no_grad():
@@ -244,21 +321,48 @@ def sample_plans(
         if goal.terms:
             unfollowable |= goal.excludes(phys)
     bad |= ~torch.isfinite(total)
-    if bool(bad.all()):
-        raise DogError("the goal's energy or gradient is not finite for any plan (NaN/inf everywhere)")
     total = torch.where(bad, torch.inf, total)
     shape = (n_starts, n)
-    energy = total.reshape(shape).numpy()
-    valid = ~bad.reshape(shape).numpy()
-    followable = ~unfollowable.reshape(shape).numpy()
-    chosen = choose(energy, valid, followable)
-    return Plan(
-        plans=phys.reshape(n_starts, n, planner.horizon, planner.state_dim).numpy(),
-        energy=energy,
-        terms={k: v.reshape(shape).numpy() for k, v in terms.items()},
-        valid=valid,
-        chosen=chosen,
-        followable=followable,
-        seconds=time.perf_counter() - t0,
-        dims=planner.state_dims,
-    )
+    energy = total.reshape(shape).cpu().numpy()  # the hand-over to the host: once per call
+    valid = ~bad.reshape(shape).cpu().numpy()
+    followable = ~unfollowable.reshape(shape).cpu().numpy()
+    plans = phys.reshape(n_starts, n, planner.horizon, planner.state_dim).cpu().numpy()
+    terms = {k: v.reshape(shape).cpu().numpy() for k, v in terms.items()}
+    seconds = time.perf_counter() - t0
+    out: list[Plan | DogError] = []
+    for r, (a, b) in zip(requests, _spans(sizes)):
+        if not valid[a:b].any():
+            out.append(DogError("the goal's energy or gradient is not finite for any plan (NaN/inf everywhere)"))
+            continue
+        names = _goal_names(r.goal) if len(requests) > 1 else set(terms)
+        out.append(
+            Plan(
+                plans=plans[a:b],
+                energy=energy[a:b],
+                terms={k: v[a:b] for k, v in terms.items() if k in names},
+                valid=valid[a:b],
+                chosen=choose(energy[a:b], valid[a:b], followable[a:b]),
+                followable=followable[a:b],
+                seconds=seconds,
+                dims=planner.state_dims,
+            )
+        )
+    return out
+
+
+def _spans(sizes: list[int]) -> list[tuple[int, int]]:
+    ends = np.cumsum(sizes)
+    return [(int(e - k), int(e)) for e, k in zip(ends, sizes)]
+
+
+def _stacked_history(requests: list[PlanRequest], sizes: list[int]) -> torch.Tensor | None:
+    """The requests' histories as one per start [E, T, D] (they must be equally long)."""
+    if requests[0].history is None:
+        return None
+    per_start = []
+    for r, e in zip(requests, sizes):
+        h = r.history if r.history.dim() == 3 else r.history[None].expand(e, -1, -1)
+        per_start.append(h)
+    if len({h.shape[1:] for h in per_start}) != 1:
+        raise DogError("batched requests' histories must be equally long")
+    return torch.cat(per_start)

@@ -37,7 +37,8 @@ class DiffusionPlanner:
     meta: dict
 
     @classmethod
-    def load(cls, directory: str | Path, hint: str = "") -> DiffusionPlanner:
+    def load(cls, directory: str | Path, hint: str = "", device: torch.device | str | None = None) -> DiffusionPlanner:
+        """The planner in `directory`, its network and schedule on `device` (None: the CPU)."""
         tensors, meta = load_checkpoint(directory, "planner", hint=hint)
         path = Path(directory) / "planner.safetensors"
         if meta.get("kind") != "planner":
@@ -57,7 +58,18 @@ class DiffusionPlanner:
         model.eval()
         for p in model.parameters():
             p.requires_grad_(False)
-        return cls(model, GaussianDiffusion(diffusion, kinematics), normalizer, horizon, stride, dims, meta)
+        planner = cls(model, GaussianDiffusion(diffusion, kinematics), normalizer, horizon, stride, dims, meta)
+        return planner.to(device or "cpu")
+
+    def to(self, device: torch.device | str) -> DiffusionPlanner:
+        """Move the network and the schedule's buffers to `device` (in place); returns self."""
+        self.model.to(device)
+        self.diffusion.to(device)
+        return self
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.model.parameters()).device
 
     @property
     def checkpoint_id(self) -> str:
@@ -88,8 +100,8 @@ class DiffusionPlanner:
                 f"start must be {self.state_dim} finite numbers ({', '.join(self.state_dims)}), got {list(start)}"
             )
         gen = torch.Generator().manual_seed(seed) if seed is not None else None
-        cond = self.normalizer.normalize(torch.from_numpy(s)).expand(n_samples, -1).clone()
+        cond = self.normalizer.normalize(torch.from_numpy(s).to(self.device)).expand(n_samples, -1).clone()
         x = self.diffusion.sample(self.model, cond, self.horizon, method=method, steps=steps, generator=gen)
-        plans = self.normalizer.unnormalize(x).numpy()
+        plans = self.normalizer.unnormalize(x).cpu().numpy()
         plans[:, 0] = s  # exact, not up to float round-off of the normaliser
         return plans

@@ -32,10 +32,10 @@ def torn(
     """Whether each plan [B, H, D] (physical) moves a position dim faster than `TEAR_FACTOR` x its
     velocity limit between two consecutive steps, [B] bool."""
     if not pairs or plans.shape[1] < 2:
-        return torch.zeros(plans.shape[0], dtype=torch.bool)
+        return torch.zeros(plans.shape[0], dtype=torch.bool, device=plans.device)
     pos = [p for p, _ in pairs]
     step = (plans[:, 1:, pos] - plans[:, :-1, pos]).abs()
-    limit = torch.as_tensor(TEAR_FACTOR * vmax * step_seconds, dtype=plans.dtype)
+    limit = torch.as_tensor(TEAR_FACTOR * vmax * step_seconds, dtype=plans.dtype, device=plans.device)
     return (step > limit).any(dim=(1, 2))
 
 

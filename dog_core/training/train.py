@@ -79,7 +79,11 @@ def _prepare(scene: Scene, dataset: OfflineDataset) -> tuple[FlatEpisodes, Limit
 
 
 def train_planner(
-    scene: Scene, dataset: OfflineDataset, config: PlannerTrainConfig, out_dir: str | Path, progress: bool = True,
+    scene: Scene,
+    dataset: OfflineDataset,
+    config: PlannerTrainConfig,
+    out_dir: str | Path,
+    progress: bool = True,
     placement: Placement | None = None,
 ) -> LoopResult:
     """Fit the normaliser, then train the diffusion planner on windows of the dataset."""
@@ -148,7 +152,11 @@ def scene_defaults(scene: Scene) -> tuple[PlannerTrainConfig, ExecutorTrainConfi
 
 
 def train_executor(
-    scene: Scene, dataset: OfflineDataset, config: ExecutorTrainConfig, out_dir: str | Path, progress: bool = True,
+    scene: Scene,
+    dataset: OfflineDataset,
+    config: ExecutorTrainConfig,
+    out_dir: str | Path,
+    progress: bool = True,
     placement: Placement | None = None,
 ) -> LoopResult:
     """Train the HER-style executor on (s, a, s') pairs with Δ ~ Uniform(1..T_a)."""
@@ -185,7 +193,11 @@ class BCTrainConfig:
 
 
 def train_bc(
-    scene: Scene, dataset: OfflineDataset, config: BCTrainConfig, out_dir: str | Path, progress: bool = True,
+    scene: Scene,
+    dataset: OfflineDataset,
+    config: BCTrainConfig,
+    out_dir: str | Path,
+    progress: bool = True,
     placement: Placement | None = None,
 ) -> LoopResult:
     """Regress the dataset's actions on its states (the reward table's baseline)."""

@@ -94,7 +94,7 @@ class MazeDistance:
         rows, cols = self.walls.shape
         i = torch.round(path[..., 0]).long().clamp(0, rows - 1)
         j = torch.round(path[..., 1]).long().clamp(0, cols - 1)
-        return self.walls[i, j].any(dim=1)
+        return self.walls.to(path.device)[i, j].any(dim=1)
 
     def field(self, tx: float, ty: float) -> torch.Tensor:
         """[nx, ny] the distance from each grid point to (tx, ty) through the free floor."""
@@ -129,7 +129,7 @@ class MazeDistance:
         fy = ((y - self.origin[1]) / RESOLUTION).clamp(0, ny - 1 - 1e-4)
         i0, j0 = fx.detach().floor().long(), fy.detach().floor().long()
         wx, wy = fx - i0, fy - j0
-        f = field.to(x.dtype)
+        f = field.to(dtype=x.dtype, device=x.device)  # a no-op on the CPU
         top = f[i0, j0] * (1 - wy) + f[i0, j0 + 1] * wy
         bottom = f[i0 + 1, j0] * (1 - wy) + f[i0 + 1, j0 + 1] * wy
         return top * (1 - wx) + bottom * wx
