@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dog_core.commands.common import SceneFlags, load_models
+from dog_core.commands.common import DeviceFlags, SceneFlags, load_models
 from dog_core.errors import DogError
 from dog_core.worlds.registry import get_world
 
 
 @dataclass
-class Bench(SceneFlags):
+class Bench(SceneFlags, DeviceFlags):
     """Replan latency and success: the paper-faithful sampler vs the fast ones."""
 
     checkpoint: str | None = None
@@ -36,7 +36,7 @@ def run(args: Bench) -> int:
     from dog_core.evaluation.bench import format_tables, run_bench, write_json
 
     world = get_world(args.scene)
-    _, planner, executor = load_models(args.checkpoint, world.scene)
+    _, planner, executor = load_models(args.checkpoint, world.scene, args.torch_device())
     if args.threads:
         import torch
 

@@ -12,7 +12,15 @@ from typing import Annotated, Literal
 import numpy as np
 import tyro
 
-from dog_core.commands.common import AgentFlags, LanguageFlags, SamplerFlags, SceneFlags, load_models, write_json
+from dog_core.commands.common import (
+    AgentFlags,
+    DeviceFlags,
+    LanguageFlags,
+    SamplerFlags,
+    SceneFlags,
+    load_models,
+    write_json,
+)
 from dog_core.errors import DogError
 from dog_core.worlds.base import Scenario, pick_scenarios
 from dog_core.worlds.registry import get_world, worlds
@@ -24,7 +32,7 @@ def _scenario_help() -> str:
 
 
 @dataclass
-class Evaluate(SceneFlags, SamplerFlags, AgentFlags, LanguageFlags):
+class Evaluate(SceneFlags, DeviceFlags, SamplerFlags, AgentFlags, LanguageFlags):
     """Run a world's scenarios (or --goal) as closed-loop episodes."""
 
     scenario: Annotated[str, tyro.conf.arg(help=_scenario_help())] = "all"
@@ -95,7 +103,7 @@ def run(args: Evaluate) -> int:
         world.check_goal(sc.goal, sc.obstacles)
     settings = args.sampler(world.sampler_defaults())
     base, fixed = args.agent(world.agent_defaults(), scene.state_dims)
-    directory, planner, executor = load_models(args.checkpoint, scene)
+    directory, planner, executor = load_models(args.checkpoint, scene, args.torch_device())
     recorder = None
     if args.record:
         recorder = world.recorder(args.record, planner.checkpoint_id, f"evaluate {scene.name}", trail_every=10)
@@ -196,7 +204,7 @@ def run_protocol_command(args: Evaluate, world) -> int:
     if args.scale is not None:
         settings = replace(settings, scale=args.scale)
     config, _ = args.agent(world.agent_defaults(), world.scene.state_dims)
-    directory, planner, executor = load_models(args.checkpoint, world.scene)
+    directory, planner, executor = load_models(args.checkpoint, world.scene, args.torch_device())
     multi = args.protocol == "d4rl-multi"
     t0 = time.perf_counter()
     result = protocol(planner, executor, args.episodes, settings, config, args.seed, multi)
@@ -253,7 +261,7 @@ def run_suite_command(args: Evaluate, world) -> int:
     if args.scale is not None:
         settings = replace(settings, scale=args.scale)
     config, _ = args.agent(world.agent_defaults(), world.scene.state_dims)
-    _, planner, executor = load_models(args.checkpoint, world.scene)
+    _, planner, executor = load_models(args.checkpoint, world.scene, args.torch_device())
     t0 = time.perf_counter()
     result = run_suite(world, planner, executor, cases, settings, config, args.seed, args.avoid_obstacles)
     seconds = time.perf_counter() - t0

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from dog_core.commands.common import AgentFlags, SamplerFlags, write_json
+from dog_core.commands.common import AgentFlags, DeviceFlags, SamplerFlags, write_json
 from dog_core.errors import DogError
 from dog_core.worlds.registry import get_world
 
 
 @dataclass
-class Rewards(SamplerFlags, AgentFlags):
+class Rewards(DeviceFlags, SamplerFlags, AgentFlags):
     """Reward table: DOG towards speed vs BC vs the dataset, per level."""
 
     scene: str = "hopper"
@@ -37,12 +37,13 @@ def run(args: Rewards) -> int:
     levels = table.parse_levels(args.levels)
     goal = table.goal if args.goal is None else replace(table.goal, goal=args.goal)
     world.check_goal(goal.goal, ())  # a bad goal fails before anything loads
+    device = args.torch_device()
     settings = goal.sampler(args.sampler(world.sampler_defaults()))
     if args.scale is not None:
         settings = replace(settings, scale=args.scale)
     base, fixed = args.agent(world.agent_defaults(), world.scene.state_dims)
     cfg = scenario_agent_config(goal, base, world.scene.state_dims, fixed)
-    report = table.run(world, levels, args.episodes, settings, cfg, goal, args.seed)
+    report = table.run(world, levels, args.episodes, settings, cfg, goal, args.seed, device=device)
     write_json(
         args.json,
         {

@@ -7,14 +7,14 @@ from typing import Literal
 
 import numpy as np
 
-from dog_core.commands.common import LanguageFlags, SceneFlags, checkpoint_dir
+from dog_core.commands.common import DeviceFlags, LanguageFlags, SceneFlags, checkpoint_dir
 from dog_core.errors import DogError
 from dog_core.planning.guided import SamplerSettings
 from dog_core.worlds.registry import get_world
 
 
 @dataclass
-class Sample(SceneFlags, LanguageFlags):
+class Sample(SceneFlags, DeviceFlags, LanguageFlags):
     """Sample the planner's plan distribution from a start."""
 
     out: str = ""
@@ -55,7 +55,7 @@ def run(args: Sample) -> int:
     if args.scale is not None:
         settings = replace(settings, scale=args.scale)
     directory, hint = checkpoint_dir(args.checkpoint, scene)
-    planner = DiffusionPlanner.load(directory, hint=hint)
+    planner = DiffusionPlanner.load(directory, hint=hint, device=args.torch_device())
     plan = sample_plans(planner, goal, start, settings, seed=args.seed)
     plans = plan.plans[0]
     energies = {f"energy_{name}": values[0] for name, values in plan.terms.items()}

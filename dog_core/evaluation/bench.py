@@ -281,6 +281,7 @@ def run_bench(
     return {
         "scene": world.scene.name,
         "machine": _machine(),
+        "device": _device_name(planner.device),
         "threads": torch.get_num_threads(),
         "samples": samples,
         "horizon": planner.horizon,
@@ -312,6 +313,13 @@ def _machine() -> str:
     except (OSError, StopIteration):
         pass
     return f"{cpu}, {os.cpu_count()} cores, torch {torch.__version__}"
+
+
+def _device_name(device: torch.device) -> str:
+    """The device the networks ran on, with the GPU's name."""
+    if device.type == "cuda":
+        return f"{device} ({torch.cuda.get_device_name(device)})"
+    return str(device)
 
 
 def format_tables(report: dict) -> str:

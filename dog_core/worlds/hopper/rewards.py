@@ -87,8 +87,10 @@ def reward_table(
     goal: Scenario = REWARD_GOAL,
     seed: int = 0,
     on_line: Callable[[str], None] = print,
+    device=None,
 ) -> dict:
-    """Per level: the dataset's own normalised return, BC's and DOG's over `episodes` episodes."""
+    """Per level: the dataset's own normalised return, BC's and DOG's over `episodes` episodes, the
+    networks on `device` (None: the CPU)."""
     from dog_core.data.loader import load_offline_dataset
     from dog_core.evaluation.evaluate import evaluate_scenario
     from dog_core.models.bc import load_bc
@@ -108,9 +110,12 @@ def reward_table(
             raise DogError(f"dataset {dataset.dataset_id!r} records no rewards")
         data_score = float(normalized_return(dataset.returns).mean())
         t0 = time.perf_counter()
-        planner, executor = DiffusionPlanner.load(directory, hint=hint), load_executor(directory, hint=hint)
+        planner = DiffusionPlanner.load(directory, hint=hint, device=device)
+        executor = load_executor(directory, hint=hint, device=device)
         dog = evaluate_scenario(world, planner, executor, goal, episodes, settings, agent_config, seed=seed)
-        bc = summarize(run_policy(load_bc(directory, hint=hint), env, episodes, seed, agent_config.max_steps))
+        bc = summarize(
+            run_policy(load_bc(directory, hint=hint, device=device), env, episodes, seed, agent_config.max_steps)
+        )
         row = {
             "dataset_id": dataset.dataset_id,
             "dataset_normalized_return": data_score,
