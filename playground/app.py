@@ -13,6 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import viser
 
 from dog_core.devices import resolve_device
@@ -151,6 +152,8 @@ class Playground:
         self.served = {"sessions": 0, "replans run": 0, "superseded": 0, "errors shown": 0}
         """What the sessions closed so far did (`summary()` adds the open ones)."""
         self._stopped = False
+        self._replan_ms: list[float] = []
+        """The closed tabs' replan latencies (ms); `summary()` adds the open ones'."""
         self._plan_lock = threading.Lock()  # one model call at a time, whichever scene
         self.device = resolve_device(config.device)
         self.batcher = PlanBatcher(lock=self._plan_lock) if config.batch_replans else None
@@ -272,15 +275,24 @@ class Playground:
         session.close()
         for key, value in session_counts(session).items():
             self.served[key] += value
+        self._replan_ms.extend(session.replan_ms)
 
     def summary(self) -> str:
         """One line on what every tab since the start did: the server prints it when it stops."""
         totals = dict(self.served)
+        latencies = list(self._replan_ms)
         for s in list(self.sessions.values()):
             if not s.closed:
                 for key, value in session_counts(s).items():
                     totals[key] += value
-        return ", ".join(f"{key} {value}" for key, value in totals.items())
+                latencies += list(s.replan_ms)
+        line = ", ".join(f"{key} {value}" for key, value in totals.items())
+        if latencies:
+            p50, p95 = np.percentile(latencies, [50, 95])
+            line += f", replan ms p50={p50:.0f} p95={p95:.0f}"
+        if self.batcher is not None:
+            line += f", replans batched {self.batcher.requests}, network calls {self.batcher.calls}"
+        return line
 
     @property
     def url(self) -> str:

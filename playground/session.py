@@ -13,6 +13,7 @@ is the session's view (playground/views), chosen by `world.draw.view`.
 from __future__ import annotations
 
 import threading
+from collections import deque
 import time
 from dataclasses import replace
 
@@ -67,6 +68,8 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
         self.env_step, self.sim_time = 0, 0.0
         self.last_latency_ms: float | None = None
         self.errors_shown = 0
+        self.replan_ms: deque[float] = deque(maxlen=10_000)
+        """Each replan's latency as this tab saw it (ms): the wait for the shared model included."""
         self._drawn_at = {"state": -1e9, "plan": -1e9, "plot": -1e9}
         """When the robot, the plan and the plots were last drawn (the throttles while running)."""
         self._undrawn_plan = False
@@ -248,7 +251,9 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
             return  # a newer request supersedes this one; its own plan follows
         warm = self.running and agent.config.warm_start
         seed = int(self._seeds.integers(2**31))  # kept, so the unguided overlay can start from the same noise
+        asked = time.perf_counter()
         plan = agent.plan(state[None], step, history=history, seed=seed, warm=warm)  # shared.sampler locks
+        self.replan_ms.append((time.perf_counter() - asked) * 1000)  # with any wait for the shared model
         with self.lock:
             if self.agent is not agent:  # Reset while it was planning: the plan is for a finished episode
                 return
