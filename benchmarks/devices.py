@@ -27,7 +27,7 @@ from dog_core.devices import resolve_device
 from dog_core.evaluation.bench import default_configs, replan_latencies
 from dog_core.goals import parse_goal
 from dog_core.models.executor import load_executor
-from dog_core.planning.guided import PlanRequest, SamplerSettings, sample_batch, sample_plans
+from dog_core.planning.guided import PlanRequest, sample_batch, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.training.distributed import Placement
 from dog_core.training.train import scene_defaults, train_planner

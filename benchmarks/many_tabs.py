@@ -102,7 +102,9 @@ def serve(clients: int, seconds: float, scene: str, batched: bool) -> dict:
         reader.join(timeout=5)
     served = next((line for line in log if line.startswith("served:")), "")
     latency = re.search(r"replan ms p50=(\d+) p95=(\d+)", served)
-    counts = dict((k.strip(), int(v)) for k, v in re.findall(r"(replans run|replans batched|network calls) (\d+)", served))
+    counts = dict(
+        (k.strip(), int(v)) for k, v in re.findall(r"(replans run|replans batched|network calls) (\d+)", served)
+    )
     return {
         "mode": "batched" if batched else "one at a time",
         "replans": counts.get("replans run"),
@@ -139,7 +141,9 @@ def main() -> None:
         if r["lost_connections"]:
             print(f"{r['mode']}: lost connections: {r['lost_connections']}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"clients": clients, "seconds": seconds, "scene": args.scene, "rows": rows}, indent=2))
+        Path(args.json).write_text(
+            json.dumps({"clients": clients, "seconds": seconds, "scene": args.scene, "rows": rows}, indent=2)
+        )
 
 
 if __name__ == "__main__":

@@ -13,8 +13,8 @@ is the session's view (playground/views), chosen by `world.draw.view`.
 from __future__ import annotations
 
 import threading
-from collections import deque
 import time
+from collections import deque
 from dataclasses import replace
 
 import numpy as np
