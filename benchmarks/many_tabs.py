@@ -6,7 +6,8 @@ at a time, and the server's memory.
 For each mode (`launch.py`, the default: replans gathered by `PlanBatcher`; then
 `launch.py --no-batch-replans`: each replan its own network call under the server's lock),
 starts the server as its own process on 127.0.0.1 and connects `--clients` browser-protocol
-clients (tests/viser_client.py, viser's websocket protocol). Each client clicks a target of its
+clients (tests/viser_client.py, viser's websocket protocol); then, for the unit the others are
+measured in, one client alone. Each client clicks a target of its
 own and presses Run, then every 2-3 s clicks a new one (and Run again if the episode ended), so
 every tab replans in closed loop the whole time, all on one planner. Reported per mode, from the
 server's own `served:` line at shutdown: replans run, per-tab replan latency p50 / p95 (the wait
@@ -106,7 +107,8 @@ def serve(clients: int, seconds: float, scene: str, batched: bool) -> dict:
         (k.strip(), int(v)) for k, v in re.findall(r"(replans run|replans batched|network calls) (\d+)", served)
     )
     return {
-        "mode": "batched" if batched else "one at a time",
+        "mode": ("batched" if batched else "one at a time") if clients > 1 else "one tab alone",
+        "clients": clients,
         "replans": counts.get("replans run"),
         "network_calls": counts.get("network calls") if batched else counts.get("replans run"),
         "replan_p50_ms": int(latency.group(1)) if latency else None,
@@ -116,6 +118,7 @@ def serve(clients: int, seconds: float, scene: str, batched: bool) -> dict:
         "clicks": sum(r.get("clicks", 0) for r in results),
         "lost_connections": [r["lost"] for r in results if "lost" in r],
         "served": served.strip(),
+        "server_log_tail": log[-8:],
     }
 
 
@@ -129,13 +132,15 @@ def main() -> None:
     args = parser.parse_args()
     clients, seconds = (2, 8.0) if args.tiny else (args.clients, args.seconds)
     rows = [serve(clients, seconds, args.scene, batched) for batched in (True, False)]
+    if not args.tiny:  # what one tab costs on its own, the unit the others are compared with
+        rows.append(serve(1, seconds, args.scene, True))
     print(f"{clients} clients for {seconds:.0f} s each on {args.scene}")
-    print("| mode | replans | network calls | replan p50 / p95 per tab (ms) | server memory end / peak (MB) |")
-    print("|---|---|---|---|---|")
+    print("| mode | tabs | replans | network calls | replan p50 / p95 per tab (ms) | server memory end / peak (MB) |")
+    print("|---|---|---|---|---|---|")
     for r in rows:
         print(
-            f"| {r['mode']} | {r['replans']} | {r['network_calls']} | {r['replan_p50_ms']} / {r['replan_p95_ms']} "
-            f"| {r['rss_end_mb']:.0f} / {r['rss_peak_mb']:.0f} |"
+            f"| {r['mode']} | {r['clients']} | {r['replans']} | {r['network_calls']} | {r['replan_p50_ms']} / "
+            f"{r['replan_p95_ms']} | {r['rss_end_mb']:.0f} / {r['rss_peak_mb']:.0f} |"
         )
     for r in rows:
         if r["lost_connections"]:

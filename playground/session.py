@@ -56,6 +56,9 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
         from playground.views import view_for
 
         self.client, self.shared = client, shared
+        self._ready = threading.Event()
+        """Set once the session is built: a click or a button the page sends before that (a fast
+        user, a script) is applied when it is, not lost to a half-built session."""
         self.scenes, self._on_switch = tuple(scenes), on_switch
         self.world = shared.world
         self.dims = self.world.scene.state_dims
@@ -94,6 +97,7 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
         self.agent = self._new_agent()
         self._new_batch(None)
         self.view.draw_static()
+        self._ready.set()
         self.refresh()
 
     # -- GUI ---------------------------------------------------------------------------------
@@ -102,10 +106,10 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
         self.keyboard = Keyboard(
             self.client,
             {
-                "run_pause": self.run_or_pause,
-                "step": self.step_once,
-                "reset": self.reset,
-                "remove": self.remove_selected,
+                "run_pause": lambda: self._when_ready(self.run_or_pause),
+                "step": lambda: self._when_ready(self.step_once),
+                "reset": lambda: self._when_ready(self.reset),
+                "remove": lambda: self._when_ready(self.remove_selected),
                 "help": self.keyboard_help,
             },
         )
@@ -142,11 +146,16 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
         self._build_denoising_panel()
         self._build_replay_panel()
         self.overlay.on_update(lambda _: self._toggle_overlay())
-        self.run_button.on_click(lambda _: self.run())
-        self.pause_button.on_click(lambda _: self.pause())
-        step.on_click(lambda _: self.step_once())
-        reset.on_click(lambda _: self.reset())
+        self.run_button.on_click(lambda _: self._when_ready(self.run))
+        self.pause_button.on_click(lambda _: self._when_ready(self.pause))
+        step.on_click(lambda _: self._when_ready(self.step_once))
+        reset.on_click(lambda _: self._when_ready(self.reset))
         self.record.on_update(lambda _: self._toggle_recording())
+
+    def _when_ready(self, action) -> None:
+        """`action()` once the session is built (at once, nearly always)."""
+        if self._ready.wait(timeout=30) and not self.closed:
+            action()
 
     def _switch_scene(self) -> None:
         """The Scene dropdown changed: the server swaps this tab's session (on a thread: the new
@@ -220,7 +229,10 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
 
     # -- planning ------------------------------------------------------------------------------
     def refresh(self) -> None:
-        """Redraw the goal now and request a new plan in the background (latest wins)."""
+        """Redraw the goal now and request a new plan in the background (latest wins). Before the
+        session is built it does nothing: the build ends with a refresh of whatever was edited."""
+        if not self._ready.is_set():
+            return
         self._log_goal_changes()
         self.view.draw_goal()
         self.status.say(planner="planning...")

@@ -119,3 +119,26 @@ def test_playground_soak_tiny_stays_up_and_counts_what_it_served(tmp_path):
     assert sum(r["actions"].values()) > 5 and r["fans_received"] > 0 and not r["lost_connections"]
     assert r["server"]["sessions"] >= 2 and r["server"]["replans run"] > 0, r["server_log_tail"]
     assert "server stayed up: True" in proc.stdout
+
+
+def test_devices_tiny_times_each_sampler_and_one_batched_call(tmp_path):
+    out = tmp_path / "devices.json"
+    proc = _run_tiny("devices.py", out)
+    r = json.loads(out.read_text())
+    assert {row["sampler"] for row in r["latency"]} == {"reference", "warm-ddim10"}
+    assert all(row["p50_ms"] > 0 and row["device"] for row in r["latency"])
+    b = r["batching"]
+    assert b["callers"] == 8 and b["eight_calls_ms"] > 0 and b["one_batched_call_ms"] > 0
+    assert "| cpu | reference |" in proc.stdout
+
+
+def test_many_tabs_tiny_serves_both_modes_and_batches(tmp_path):
+    out = tmp_path / "tabs.json"
+    _run_tiny("many_tabs.py", out)
+    batched, alone = json.loads(out.read_text())["rows"]
+    assert batched["mode"] == "batched" and alone["mode"] == "one at a time"
+    for row in (batched, alone):
+        assert row["replans"] and row["replans"] > 2 and row["replan_p50_ms"] > 0, row["served"]
+        assert not row["lost_connections"] and row["rss_peak_mb"] > 0
+    # two tabs replanning together: fewer network calls than replans
+    assert batched["network_calls"] <= batched["replans"], batched["served"]

@@ -72,10 +72,10 @@ def test_anchor_plans_moves_the_plans_onto_the_agent():
 
 def test_bench_tiny_reports_every_configuration(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    assert main(["bench", "--tiny", "--json", str(out)]) == 0
+    assert main(["bench", "--tiny", "--device", "cpu", "--json", str(out)]) == 0
     report = json.loads(out.read_text())
     names = [c["name"] for c in report["configs"]]
-    assert names[0] == "reference" and len(names) >= 4
+    assert names[0] == "reference" and len(names) >= 4 and report["device"] == "cpu"
     for c in report["configs"]:
         assert c["p50_ms"] > 0 and c["p95_ms"] >= c["p50_ms"] and c["speedup"] > 0
         assert set(c["success"]) == {"to-destination", "zero-shot"}
