@@ -1,7 +1,7 @@
 """Many tabs, one planner: replan latency per tab with the batched planner against one request
 at a time, and the server's memory.
 
-    python benchmarks/many_tabs.py [--clients 8] [--seconds 60] [--scene maze2d-open] [--json OUT] [--tiny]
+    python benchmarks/many_tabs.py [--clients 8] [--seconds 60] [--samples N] [--scene maze2d-open] [--json OUT] [--tiny]
 
 For each mode (`launch.py`, the default: replans gathered by `PlanBatcher`; then
 `launch.py --no-batch-replans`: each replan its own network call under the server's lock),
@@ -19,7 +19,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
+import resource
 import signal
 import subprocess
 import sys
@@ -46,12 +48,20 @@ def memory_mb(pid: int) -> dict[str, float]:
     return out
 
 
-def client_loop(port: int, seed: int, deadline: float, out: dict) -> None:
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time a process has used so far (s), from /proc."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def client_loop(port: int, seed: int, deadline: float, samples: int | None, out: dict) -> None:
     rng = np.random.default_rng(seed)
     client = ViserTestClient(port)
     clicks = 0
     try:
         client.wait(lambda: any(m.get("props", {}).get("label") == "Run" for m in client.snapshot()), 60)
+        if samples is not None:
+            client.set_gui("Samples", samples)
         while time.time() < deadline:
             client.click_floor(*(float(v) for v in rng.uniform(0.8, 5.2, 2)))
             time.sleep(0.3)
@@ -68,7 +78,7 @@ def client_loop(port: int, seed: int, deadline: float, out: dict) -> None:
             pass
 
 
-def serve(clients: int, seconds: float, scene: str, batched: bool) -> dict:
+def serve(clients: int, seconds: float, scene: str, batched: bool, samples: int | None = None) -> dict:
     port = free_port()
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "launch.py", "--port", str(port), "--scene", scene,
@@ -85,21 +95,30 @@ def serve(clients: int, seconds: float, scene: str, batched: bool) -> dict:
         if server.poll() is not None or time.time() >= end:
             server.kill()
             raise SystemExit("error: the server did not start:\n" + "".join(log[-20:]))
-        t0 = time.time()
+        t0, server_cpu0 = time.time(), cpu_seconds(server.pid)
+        own = resource.getrusage(resource.RUSAGE_SELF)
         results = [{} for _ in range(clients)]
         threads = [
-            threading.Thread(target=client_loop, args=(port, 100 + k, t0 + seconds, results[k])) for k in range(clients)
+            threading.Thread(target=client_loop, args=(port, 100 + k, t0 + seconds, samples, results[k]))
+            for k in range(clients)
         ]
         for t in threads:
             t.start()
         for t in threads:
             t.join(timeout=seconds + 120)
         memory = memory_mb(server.pid)
+        server_cpu = cpu_seconds(server.pid) - server_cpu0
+        now = resource.getrusage(resource.RUSAGE_SELF)
+        clients_cpu = (now.ru_utime + now.ru_stime) - (own.ru_utime + own.ru_stime)
+        wall = time.time() - t0
         server.send_signal(signal.SIGINT)
+        asked, killed = time.time(), False
         try:
             server.wait(timeout=60)
         except subprocess.TimeoutExpired:
+            killed = True
             server.kill()
+        stop_s = time.time() - asked
         reader.join(timeout=5)
     served = next((line for line in log if line.startswith("served:")), "")
     latency = re.search(r"replan ms p50=(\d+) p95=(\d+)", served)
@@ -109,16 +128,21 @@ def serve(clients: int, seconds: float, scene: str, batched: bool) -> dict:
     return {
         "mode": ("batched" if batched else "one at a time") if clients > 1 else "one tab alone",
         "clients": clients,
+        "samples": samples,
         "replans": counts.get("replans run"),
         "network_calls": counts.get("network calls") if batched else counts.get("replans run"),
         "replan_p50_ms": int(latency.group(1)) if latency else None,
         "replan_p95_ms": int(latency.group(2)) if latency else None,
+        "server_cores": server_cpu / wall,
+        "clients_cores": clients_cpu / wall,
         "rss_end_mb": memory.get("VmRSS"),
         "rss_peak_mb": memory.get("VmHWM"),
         "clicks": sum(r.get("clicks", 0) for r in results),
         "lost_connections": [r["lost"] for r in results if "lost" in r],
         "served": served.strip(),
         "server_log_tail": log[-8:],
+        "stop_s": stop_s,
+        "killed": killed,
     }
 
 
@@ -127,20 +151,24 @@ def main() -> None:
     parser.add_argument("--clients", type=int, default=8)
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--scene", default="maze2d-open")
+    parser.add_argument("--samples", type=int, default=None, help="plans per tab (default: the page's)")
     parser.add_argument("--json", default=None)
     parser.add_argument("--tiny", action="store_true", help="2 clients for 8 s per mode (the test suite's)")
     args = parser.parse_args()
     clients, seconds = (2, 8.0) if args.tiny else (args.clients, args.seconds)
-    rows = [serve(clients, seconds, args.scene, batched) for batched in (True, False)]
+    rows = [serve(clients, seconds, args.scene, batched, args.samples) for batched in (True, False)]
     if not args.tiny:  # what one tab costs on its own, the unit the others are compared with
-        rows.append(serve(1, seconds, args.scene, True))
-    print(f"{clients} clients for {seconds:.0f} s each on {args.scene}")
-    print("| mode | tabs | replans | network calls | replan p50 / p95 per tab (ms) | server memory end / peak (MB) |")
-    print("|---|---|---|---|---|---|")
+        rows.append(serve(1, seconds, args.scene, True, args.samples))
+    per_tab = f"{args.samples} plans per tab" if args.samples else "the page's plans per tab"
+    print(f"{clients} clients for {seconds:.0f} s each on {args.scene}, {per_tab}")
+    print("| mode | tabs | replans | network calls | replan p50 / p95 per tab (ms) | cores: server / clients "
+          "| server memory end / peak (MB) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['mode']} | {r['clients']} | {r['replans']} | {r['network_calls']} | {r['replan_p50_ms']} / "
-            f"{r['replan_p95_ms']} | {r['rss_end_mb']:.0f} / {r['rss_peak_mb']:.0f} |"
+            f"{r['replan_p95_ms']} | {r['server_cores']:.2f} / {r['clients_cores']:.2f} "
+            f"| {r['rss_end_mb']:.0f} / {r['rss_peak_mb']:.0f} |"
         )
     for r in rows:
         if r["lost_connections"]:
