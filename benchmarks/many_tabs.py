@@ -111,7 +111,9 @@ def serve(clients: int, seconds: float, scene: str, batched: bool, samples: int 
         now = resource.getrusage(resource.RUSAGE_SELF)
         clients_cpu = (now.ru_utime + now.ru_stime) - (own.ru_utime + own.ru_stime)
         wall = time.time() - t0
-        server.send_signal(signal.SIGINT)
+        server.send_signal(
+            signal.SIGTERM
+        )  # the server stops on it as on Ctrl-C; a SIGINT is ignored when run in the background
         asked, killed = time.time(), False
         try:
             server.wait(timeout=60)

@@ -76,6 +76,11 @@ class GaussianDiffusion(nn.Module):
     def n_steps(self) -> int:
         return self.config.n_steps
 
+    def noise_std(self, t: int) -> float:
+        """sigma_t = sqrt(1 - abar_t) as a Python float, from the host copy of the schedule: no
+        device round trip per reverse step."""
+        return math.sqrt(1.0 - float(self._abar64[t]))
+
     def _net(self, model: nn.Module, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         """The network's raw output, with the kinematic residual channels when configured."""
         if self.kinematics is None:

@@ -234,7 +234,7 @@ def sample_batch(
     if init is not None:
         t_warm = settings.warm_fraction * (diffusion.n_steps - 1)
         schedule = [t for t in schedule if t <= t_warm] or [0]
-    first_std = float(diffusion.sqrt_1m_abar[schedule[0]])
+    first_std = diffusion.noise_std(schedule[0])
     n_guided = int(round(settings.guide_fraction * len(schedule)))
     guided_from = len(schedule) - n_guided
     guide = settings.scale > 0 and goal.terms and n_guided > 0
@@ -292,7 +292,7 @@ def sample_batch(
         trace.append(physical(x).reshape(n_starts, n, planner.horizon, planner.state_dim).cpu().numpy())
     for k, t in enumerate(schedule):
         guided = bool(guide) and k >= guided_from
-        step = settings.scale * _step_factor(settings, float(diffusion.sqrt_1m_abar[t]), first_std)
+        step = settings.scale * _step_factor(settings, diffusion.noise_std(t), first_std)
         # Repeated iterations: the first guide_iters - 1 gradient steps refine x_n in place,
         # the last goes with the reverse step.
         for _ in range(settings.guide_iters - 1 if guided else 0):
