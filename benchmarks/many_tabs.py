@@ -35,7 +35,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from viser_client import ViserTestClient, free_port  # noqa: E402
+from viser_client import ViserTestClient, free_port, start_playground  # noqa: E402
 
 
 def memory_mb(pid: int) -> dict[str, float]:
@@ -81,20 +81,7 @@ def client_loop(port: int, seed: int, deadline: float, samples: int | None, out:
 def serve(clients: int, seconds: float, scene: str, batched: bool, samples: int | None = None) -> dict:
     port = free_port()
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "launch.py", "--port", str(port), "--scene", scene,
-               "--rollouts-dir", str(Path(tmp) / "rollouts"), "--recordings-dir", str(Path(tmp) / "recordings")]  # fmt: skip
-        if not batched:
-            cmd.append("--no-batch-replans")
-        server = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        log: list[str] = []
-        reader = threading.Thread(target=lambda: log.extend(server.stdout), daemon=True)
-        reader.start()
-        end = time.time() + 60
-        while not any("DOG playground on" in line for line in log) and time.time() < end and server.poll() is None:
-            time.sleep(0.1)
-        if server.poll() is not None or time.time() >= end:
-            server.kill()
-            raise SystemExit("error: the server did not start:\n" + "".join(log[-20:]))
+        server, log, reader = start_playground(port, scene, tmp, [] if batched else ["--no-batch-replans"], root=ROOT)
         t0, server_cpu0 = time.time(), cpu_seconds(server.pid)
         own = resource.getrusage(resource.RUSAGE_SELF)
         results = [{} for _ in range(clients)]

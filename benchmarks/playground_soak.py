@@ -42,7 +42,7 @@ from viser import _messages as vm
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from viser_client import ViserTestClient, decode_frame, free_port  # noqa: E402
+from viser_client import ViserTestClient, decode_frame, free_port, start_playground  # noqa: E402
 
 MAX_ACTIONS = 100_000
 """A client's hard cap on actions, whatever the time."""
@@ -175,18 +175,7 @@ def client_loop(port: int, seed: int, deadline: float, scene: str, out: dict) ->
 def soak(clients: int, seconds: float, seed: int, scene: str) -> dict:
     port = free_port()
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "launch.py", "--port", str(port), "--scene", scene,
-               "--rollouts-dir", str(Path(tmp) / "rollouts"), "--recordings-dir", str(Path(tmp) / "recordings")]  # fmt: skip
-        server = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        log: list[str] = []
-        reader = threading.Thread(target=lambda: log.extend(server.stdout), daemon=True)
-        reader.start()
-        end = time.time() + 60
-        while not any("DOG playground on" in line for line in log) and time.time() < end and server.poll() is None:
-            time.sleep(0.1)
-        if server.poll() is not None or time.time() >= end:
-            server.kill()
-            raise SystemExit("error: the server did not start:\n" + "".join(log[-20:]))
+        server, log, reader = start_playground(port, scene, tmp, [], root=ROOT)
         t0 = time.time()
         results = [{} for _ in range(clients)]
         threads = [

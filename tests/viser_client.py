@@ -242,3 +242,27 @@ class ViserTestClient:
                 return True
             time.sleep(0.05)
         return False
+
+
+def start_playground(port: int, scene: str, tmp: str, extra: list[str] = (), root=None, wait_s: float = 60.0):
+    """`python launch.py` on 127.0.0.1:`port` as its own process, its rollouts and recordings in
+    `tmp`, waited for until it serves: (the process, its output lines so far, the thread reading
+    them). Exits the caller with the server's last lines if it does not start."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cmd = [sys.executable, "launch.py", "--port", str(port), "--scene", scene,
+           "--rollouts-dir", str(Path(tmp) / "rollouts"), "--recordings-dir", str(Path(tmp) / "recordings"), *extra]  # fmt: skip
+    root = root or Path(__file__).resolve().parents[1]
+    server = subprocess.Popen(cmd, cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    log: list[str] = []
+    reader = threading.Thread(target=lambda: log.extend(server.stdout), daemon=True)
+    reader.start()
+    end = time.time() + wait_s
+    while not any("DOG playground on" in line for line in log) and time.time() < end and server.poll() is None:
+        time.sleep(0.1)
+    if server.poll() is not None or time.time() >= end:
+        server.kill()
+        raise SystemExit("error: the server did not start:\n" + "".join(log[-20:]))
+    return server, log, reader
