@@ -4,6 +4,7 @@ and the world's default guidance schedule keeps guided plans followable where th
 from dataclasses import replace
 
 import numpy as np
+import pytest
 import torch
 
 from dog_core.goals import parse_goal
@@ -70,3 +71,55 @@ def test_the_default_schedule_keeps_guided_plans_followable_where_flat_guidance_
         assert (chosen_ok | ~plan.followable.any(axis=1)).all()  # a followable plan wherever there is one
     assert share["flat"] > 0.8  # the paper's flat step tears nearly every plan it pulls to a target
     assert share["default"] < 0.5, share
+
+
+def test_episodes_with_no_followable_plan_are_sampled_once_more():
+    """`retry_unfollowable`: only the stuck episodes are sampled again (cold, other noise, their own
+    goals and states), and their plans replaced only where the retry has a followable one."""
+    from dog_core.goals.batch import GoalBatch
+    from dog_core.goals.goal import Goal
+    from dog_core.planning.agent import Agent, AgentConfig
+    from dog_core.planning.guided import Plan, SamplerSettings
+    from dog_core.planning.planner import DiffusionPlanner
+    from dog_core.worlds.registry import get_scene
+
+    planner = DiffusionPlanner.load(get_scene("maze2d-open").playground_checkpoint_dir)
+    calls = []
+
+    def fake_sampler(planner, goal, states, settings, seed=0, history=None, init=None):
+        calls.append((goal, states.copy(), seed, init))
+        e, n = len(states), settings.samples
+        first = len(calls) == 1
+        followable = np.ones((e, n), bool)
+        if first:  # episodes 1 and 2 stuck
+            followable[1:3] = False
+        else:  # the retry helps the first of them only
+            followable[1:] = False
+        return Plan(
+            plans=np.full((e, n, planner.horizon, 4), float(len(calls)), np.float32),
+            energy=np.full((e, n), float(len(calls))),
+            terms={"reach": np.full((e, n), float(len(calls)))},
+            valid=np.ones((e, n), bool),
+            chosen=np.zeros(e, int),
+            seconds=0.1,
+            followable=followable,
+        )
+
+    goals = GoalBatch([Goal([]) for _ in range(4)])
+    agent = Agent(planner, None, goals, SamplerSettings(samples=3), AgentConfig(retry_unfollowable=True))
+    agent.sampler = fake_sampler
+    states = np.arange(16, dtype=np.float32).reshape(4, 4)
+    plan = agent.plan(states, 0, seed=5)
+    assert len(calls) == 2
+    goal, again_states, again_seed, again_init = calls[1]
+    np.testing.assert_array_equal(again_states, states[1:3])
+    assert isinstance(goal, GoalBatch) and goal.goals == goals.goals[1:3]
+    assert again_seed != 5 and again_init is None
+    assert plan.plans[1].max() == 2 and plan.followable[1].all()  # replaced by the retry
+    assert plan.plans[2].max() == 1 and plan.plans[0].max() == 1  # not helped, not stuck: kept
+    assert plan.terms["reach"][1, 0] == 2 and plan.seconds == pytest.approx(0.2)
+    calls.clear()
+    off = Agent(planner, None, goals, SamplerSettings(samples=3), AgentConfig())
+    off.sampler = fake_sampler
+    off.plan(states, 0, seed=5)
+    assert len(calls) == 1  # off by default: one call

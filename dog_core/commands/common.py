@@ -131,6 +131,10 @@ class AgentFlags:
     lookahead: int | None = None
     """plan steps past the one due that each waypoint is taken from (default: the world's; maze 0,
     hopper 3)"""
+    retry_unfollowable: bool | None = None
+    """where none of an episode's plans can be followed (torn, or through walls or an excluded
+    region), sample its plans once more from other noise (--retry-unfollowable /
+    --no-retry-unfollowable; default: the world's)"""
 
     def agent(self, base, dims: tuple[str, ...]):
         """`base` (an `AgentConfig`) with the flags given, and the names of the fields they set."""

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from dog_core.errors import DogError
+from dog_core.goals.batch import GoalBatch
 from dog_core.goals.goal import Goal
 from dog_core.goals.obstacles import goal_with_avoid_terms
 from dog_core.planning.episodes import EpisodeBatch
@@ -53,6 +54,10 @@ class AgentConfig:
     """The parameters of the avoid term `run` adds to the goal for each solid obstacle an episode's
     env holds and the goal does not already avoid (the world's `obstacle_avoid`, e.g. the env's
     `reset(options={"obstacles": ...})`); None adds none."""
+    retry_unfollowable: bool = False
+    """Where none of an episode's plans can be followed (each torn, or through a region its goal
+    excludes, such as a maze's walls), sample that episode's plans once more, cold, from other
+    noise, and keep them if any of those can be: a second call only for the episodes stuck."""
 
     def __post_init__(self) -> None:
         if self.replan_every < 1 or self.lookahead < 0 or self.max_steps < 1:
@@ -251,8 +256,30 @@ class Agent:
                 init = warm_start_plans(last.plans, t - planned_at, self.planner.stride, states, *self.pairs)
         hist = torch.from_numpy(np.nan_to_num(history)) if goal.needs_history and history is not None else None
         plan = self.sampler(self.planner, goal, states, settings, seed=seed, history=hist, init=init)
+        if self.config.retry_unfollowable and plan.followable is not None:
+            self._retry_stuck(plan, goal, states, settings, seed, hist)
         plan.goal_version = version
         return plan
+
+    def _retry_stuck(self, plan: Plan, goal, states: np.ndarray, settings, seed: int | None, hist) -> None:
+        """`retry_unfollowable`: the episodes with no followable plan sampled again (in place)."""
+        stuck = np.flatnonzero(~plan.followable.any(axis=1))
+        if len(stuck) == 0:
+            return
+        sub_goal = GoalBatch([goal.goals[e] for e in stuck]) if isinstance(goal, GoalBatch) else goal
+        sub_hist = hist[torch.from_numpy(stuck)] if hist is not None and hist.dim() == 3 else hist
+        again_seed = None if seed is None else seed + 1_000_003
+        again = self.sampler(self.planner, sub_goal, states[stuck], settings, seed=again_seed, history=sub_hist)
+        better = again.followable.any(axis=1)
+        for k, e in enumerate(stuck):
+            if not better[k]:
+                continue
+            plan.plans[e], plan.energy[e], plan.valid[e] = again.plans[k], again.energy[k], again.valid[k]
+            plan.followable[e], plan.chosen[e] = again.followable[k], again.chosen[k]
+            for name, values in plan.terms.items():
+                if name in again.terms:
+                    values[e] = again.terms[name][k]
+        plan.seconds += again.seconds
 
     def follow(self, plan: Plan, t: int) -> None:
         """From env step t on, head along each episode's chosen plan (velocities blended with the path's)."""
