@@ -85,7 +85,7 @@ class SamplerFlags:
     """Sampler flags (`SamplerSettings`); None: the world's default."""
 
     samples: int | None = None
-    """plans per episode per replan (default: the world's, 8)"""
+    """plans per episode per replan (default: the world's, 8; 12 on maze2d-large)"""
     sample_method: Literal["ddpm", "ddim"] | None = None
     """reverse process (default: the world's, ddim)"""
     steps: int | None = None

@@ -39,6 +39,16 @@ the goal instead of holding it, and Large, whose misses are arrivals, did best a
 (docs/d4rl.md)."""
 
 
+LAYOUT_SAMPLES: dict[str, int] = {"large": 12}
+"""Plans per replan where a layout needs more than the world's 8: on Large, where the ball holds a
+goal beside walls, 12 plans (with `RETRY_STUCK`) moved D4RL's multi-goal score on seeds 100-199
+from 122.1 to 136.0 for 1.37x the replan's cost (16 plans alone: 136.7 for 1.69x; docs/d4rl.md)."""
+RETRY_STUCK = frozenset({"large"})
+"""Layouts whose episodes are sampled once more where none of their plans is clear of the walls
+(`AgentConfig.retry_unfollowable`): Large's corners, where a stuck ball's plans all cut through a
+wall (alone: reached 94% -> 100% on seeds 100-199, score 122.1 -> 127.0)."""
+
+
 class MazeWorld:
     """A maze layout: the point mass, its walls, the D4RL-style data and the paper's nine scenarios."""
 
@@ -79,14 +89,22 @@ class MazeWorld:
 
     def sampler_defaults(self) -> SamplerSettings:
         return SamplerSettings(
-            samples=8, method="ddim", steps=10, scale=GUIDE_SCALES[self.layout.name], guide_schedule="sigma2"
+            samples=LAYOUT_SAMPLES.get(self.layout.name, 8),
+            method="ddim",
+            steps=10,
+            scale=GUIDE_SCALES[self.layout.name],
+            guide_schedule="sigma2",
         )
 
     def agent_defaults(self) -> AgentConfig:
         """Replan every 12 env steps; episodes of 400 steps, or the layout's D4RL length where longer;
-        every solid obstacle an episode's env holds is avoided with `obstacle_avoid`."""
+        every solid obstacle an episode's env holds is avoided with `obstacle_avoid`; stuck episodes
+        sampled again on the layouts in `RETRY_STUCK`."""
         return AgentConfig(
-            replan_every=12, max_steps=max(400, self.scene.max_episode_steps), obstacle_avoid=self.obstacle_avoid
+            replan_every=12,
+            max_steps=max(400, self.scene.max_episode_steps),
+            obstacle_avoid=self.obstacle_avoid,
+            retry_unfollowable=self.layout.name in RETRY_STUCK,
         )
 
     def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
