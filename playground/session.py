@@ -383,11 +383,11 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
     def _reset_world(self) -> None:
         self.end_replay()
         with self.lock:
-            self.env_step, self.sim_time = 0, 0.0
             self._series = {"t": []}
             self.agent = self._new_agent()  # nothing followed yet; the next plan starts cold
         self._new_batch(None)
-        with self.lock:
+        with self.lock:  # the step goes back with the state, so that step 0 is never read with an old state
+            self.env_step, self.sim_time = 0, 0.0
             self.history = [self.state.copy()]
         self.view.on_reset()
         self._logged_spec, self._logged_obstacles = None, []
