@@ -8,6 +8,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -152,8 +153,9 @@ class Playground:
         self.served = {"sessions": 0, "replans run": 0, "superseded": 0, "errors shown": 0}
         """What the sessions closed so far did (`summary()` adds the open ones)."""
         self._stopped = False
-        self._replan_ms: list[float] = []
-        """The closed tabs' replan latencies (ms); `summary()` adds the open ones'."""
+        self._replan_ms: deque[float] = deque(maxlen=100_000)
+        """The closed tabs' latest replan latencies (ms), bounded so a long-running server does not
+        grow with them; `summary()` adds the open ones'."""
         self._plan_lock = threading.Lock()  # one model call at a time, whichever scene
         self.device = resolve_device(config.device)
         self.batcher = PlanBatcher(lock=self._plan_lock) if config.batch_replans else None
