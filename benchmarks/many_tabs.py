@@ -120,6 +120,7 @@ def serve(clients: int, seconds: float, scene: str, batched: bool, samples: int 
         "samples": samples,
         "replans": counts.get("replans run"),
         "network_calls": counts.get("network calls") if batched else counts.get("replans run"),
+        "batched_requests": counts.get("replans batched"),
         "replan_p50_ms": int(latency.group(1)) if latency else None,
         "replan_p95_ms": int(latency.group(2)) if latency else None,
         "server_cores": server_cpu / wall,

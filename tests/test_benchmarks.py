@@ -140,5 +140,5 @@ def test_many_tabs_tiny_serves_both_modes_and_batches(tmp_path):
     for row in (batched, alone):
         assert row["replans"] and row["replans"] > 2 and row["replan_p50_ms"] > 0, row["served"]
         assert not row["lost_connections"] and row["rss_peak_mb"] > 0
-    # two tabs replanning together: fewer network calls than replans
-    assert batched["network_calls"] <= batched["replans"], batched["served"]
+    # two tabs replanning together: no more network calls than the replans the batcher served
+    assert 0 < batched["network_calls"] <= batched["batched_requests"], batched["served"]
