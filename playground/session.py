@@ -253,7 +253,8 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
         with self.lock:
             goal, agent = self.view.goal(), self.agent
             state, step, anchor = self.state.copy(), self.env_step, self.view.anchor()
-            history = np.array(self.history, dtype=np.float32)[None] if goal.needs_history else None
+            wants_history = goal.needs_history or agent.config.context > 0  # the agent's past (`AgentConfig.context`)
+            history = np.array(self.history, dtype=np.float32)[None] if wants_history else None
         if goal.to_spec() != agent.goal.to_spec():
             agent.set_goal(goal)  # the next plan starts cold
         settings = agent.settings = self.settings()

@@ -135,6 +135,9 @@ class AgentFlags:
     """where none of an episode's plans can be followed (torn, or through walls or an excluded
     region), sample its plans once more from other noise (--retry-unfollowable /
     --no-retry-unfollowable; default: the world's)"""
+    context: int | None = None
+    """executed states, one plan step apart, each replan inpaints before the current one, so a
+    plan continues the motion it is in (default: the world's; 0 but for the door)"""
 
     def agent(self, base, dims: tuple[str, ...]):
         """`base` (an `AgentConfig`) with the flags given, and the names of the fields they set."""

@@ -58,10 +58,15 @@ class AgentConfig:
     """Where none of an episode's plans can be followed (each torn, or through a region its goal
     excludes, such as a maze's walls), sample that episode's plans once more, cold, from other
     noise, and keep them if any of those can be: a second call only for the episodes stuck."""
+    context: int = 0
+    """Executed states, one plan step (stride env steps) apart, that each replan inpaints before
+    the current one (`sample_plans(past=...)`), so that a plan continues the motion the body is
+    in; an episode's first replans take the states it has. 0: the current state alone, as the
+    paper's planner."""
 
     def __post_init__(self) -> None:
-        if self.replan_every < 1 or self.lookahead < 0 or self.max_steps < 1:
-            raise DogError(f"need replan_every >= 1, lookahead >= 0, max_steps >= 1: {self}")
+        if self.replan_every < 1 or self.lookahead < 0 or self.max_steps < 1 or self.context < 0:
+            raise DogError(f"need replan_every >= 1, lookahead >= 0, max_steps >= 1, context >= 0: {self}")
         if not 0.0 <= self.path_velocity <= 1.0:
             raise DogError(f"path_velocity must be in [0, 1], got {self.path_velocity}")
         if any(d < 0 for d in self.held_dims):
@@ -119,6 +124,25 @@ def anchor_plans(plans: np.ndarray, states: np.ndarray, pairs: tuple[tuple[int, 
     out[..., pos] += offset
     out[..., 0, :] = states[:, None, :]
     return out
+
+
+def past_states(history: np.ndarray, context: int, stride: int) -> np.ndarray | None:
+    """Up to `context` executed states before the last of each episode's `history` [E, T, D], one
+    plan step (`stride` env steps) apart, oldest first ([E, C, D]): as many as the episodes have
+    lived through (None before the first plan step has passed); zeros where an episode has ended."""
+    last = history.shape[1] - 1
+    c = min(context, last // stride)
+    if c == 0:
+        return None
+    return np.nan_to_num(history[:, last - stride * np.arange(c, 0, -1)]).astype(np.float32)
+
+
+def fit_length(plans: np.ndarray, h: int) -> np.ndarray:
+    """Plans [..., H', D] cut or extended (the last state held) to h states: a warm start for a
+    replan that inpaints more past states than the last (`AgentConfig.context`) plans fewer."""
+    if plans.shape[-2] >= h:
+        return plans[..., :h, :]
+    return np.concatenate([plans, np.repeat(plans[..., -1:, :], h - plans.shape[-2], axis=-2)], axis=-2)
 
 
 def due_plan_step(elapsed: int, stride: int, horizon: int, lookahead: int = 0) -> int:
@@ -250,26 +274,38 @@ class Agent:
             planned_at = self._followed[1] if self._followed is not None else None
             same = self._planned_version == version
         warm = self.config.warm_start if warm is None else warm
+        past = self._past(states, history)
         init = None
         if warm and same and last is not None and planned_at is not None:
             if last.plans.shape[:2] == (len(states), settings.samples):
                 init = warm_start_plans(last.plans, t - planned_at, self.planner.stride, states, *self.pairs)
+                init = fit_length(init, self.planner.horizon - (0 if past is None else past.shape[1]))
         hist = torch.from_numpy(np.nan_to_num(history)) if goal.needs_history and history is not None else None
-        plan = self.sampler(self.planner, goal, states, settings, seed=seed, history=hist, init=init)
+        plan = self.sampler(self.planner, goal, states, settings, seed=seed, history=hist, init=init, past=past)
         if self.config.retry_unfollowable and plan.followable is not None:
-            self._retry_stuck(plan, goal, states, settings, seed, hist)
+            self._retry_stuck(plan, goal, states, settings, seed, hist, past)
         plan.goal_version = version
         return plan
 
-    def _retry_stuck(self, plan: Plan, goal, states: np.ndarray, settings, seed: int | None, hist) -> None:
+    def _past(self, states: np.ndarray, history: np.ndarray | None) -> np.ndarray | None:
+        """The executed states each replan inpaints before the current one (`AgentConfig.context`)."""
+        if self.config.context == 0 or history is None:
+            return None
+        hist = np.asarray(history, np.float32)
+        return past_states(hist[None] if hist.ndim == 2 else hist, self.config.context, self.planner.stride)
+
+    def _retry_stuck(self, plan: Plan, goal, states: np.ndarray, settings, seed: int | None, hist, past) -> None:
         """`retry_unfollowable`: the episodes with no followable plan sampled again (in place)."""
         stuck = np.flatnonzero(~plan.followable.any(axis=1))
         if len(stuck) == 0:
             return
         sub_goal = GoalBatch([goal.goals[e] for e in stuck]) if isinstance(goal, GoalBatch) else goal
         sub_hist = hist[torch.from_numpy(stuck)] if hist is not None and hist.dim() == 3 else hist
+        sub_past = None if past is None else past[stuck]
         again_seed = None if seed is None else seed + 1_000_003
-        again = self.sampler(self.planner, sub_goal, states[stuck], settings, seed=again_seed, history=sub_hist)
+        again = self.sampler(
+            self.planner, sub_goal, states[stuck], settings, seed=again_seed, history=sub_hist, past=sub_past
+        )
         better = again.followable.any(axis=1)
         for k, e in enumerate(stuck):
             if not better[k]:
@@ -294,7 +330,7 @@ class Agent:
             if self._followed is None:
                 raise DogError("no plan to follow yet: plan and follow one first")
             chosen, planned_at = self._followed
-        due = due_plan_step(t - planned_at, self.planner.stride, self.planner.horizon, self.config.lookahead)
+        due = due_plan_step(t - planned_at, self.planner.stride, chosen.shape[1], self.config.lookahead)
         waypoint = held_waypoints(chosen[:, due], states, self.config.held_dims)
         act = self.executor.act(torch.from_numpy(states), torch.from_numpy(waypoint.astype(np.float32)))
         return act.numpy().astype(np.float64)

@@ -68,9 +68,10 @@ class PlanBatcher:
         seed: int | None = 0,
         history: torch.Tensor | None = None,
         init: np.ndarray | None = None,
+        past: np.ndarray | None = None,
     ) -> Plan:
         """`sample_plans(...)`, sharing a network call with whatever other requests come with it."""
-        pending = _Pending(planner, PlanRequest(goal, starts, seed, history, init), settings)
+        pending = _Pending(planner, PlanRequest(goal, starts, seed, history, init, past), settings)
         with self._cv:
             if self._closed:
                 raise RuntimeError("the plan batcher is closed")
@@ -121,6 +122,8 @@ class PlanBatcher:
 
 def _alone(planner: DiffusionPlanner, r: PlanRequest, settings: SamplerSettings) -> Plan | BaseException:
     try:
-        return sample_plans(planner, r.goal, r.starts, settings, seed=r.seed, history=r.history, init=r.init)
+        return sample_plans(
+            planner, r.goal, r.starts, settings, seed=r.seed, history=r.history, init=r.init, past=r.past
+        )
     except Exception as e:  # handed to the caller, raised on its thread
         return e

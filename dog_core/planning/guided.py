@@ -131,18 +131,19 @@ def _normalise_grad(grad: torch.Tensor, settings: SamplerSettings) -> torch.Tens
 @dataclass
 class PlanRequest:
     """One caller's share of a batched sampler call (`sample_batch`): its goal, start states
-    [E, D] (or [D]), noise seed, and its history and warm-start plans if any (as `sample_plans`)."""
+    [E, D] (or [D]), noise seed, and its history, warm-start plans and past if any (as `sample_plans`)."""
 
     goal: Goal | GoalBatch
     starts: np.ndarray
     seed: int | None = 0
     history: torch.Tensor | None = None
     init: np.ndarray | None = None
+    past: np.ndarray | None = None
 
-    def batch_key(self) -> tuple[bool, bool]:
+    def batch_key(self) -> tuple[bool, bool, int]:
         """Requests with the same key (and settings) can share a network call: warm or cold run
-        different reverse steps, and histories of other lengths do not stack."""
-        return self.init is not None, self.history is not None
+        different reverse steps, and histories or pasts of other lengths do not stack."""
+        return self.init is not None, self.history is not None, 0 if self.past is None else self.past.shape[-2]
 
 
 def _start_states(planner: DiffusionPlanner, starts) -> np.ndarray:
@@ -181,6 +182,7 @@ def sample_plans(
     history: torch.Tensor | None = None,
     init: np.ndarray | None = None,
     trace: list[np.ndarray] | None = None,
+    past: np.ndarray | None = None,
 ) -> Plan:
     """Guided plans from each start state in `starts` [E, D] (or [D]), `settings.samples` each.
 
@@ -190,8 +192,13 @@ def sample_plans(
     schedule and only the reverse steps below that run. `trace`, if a list, gets x_t after each
     reverse step (physical, [E, N, H, D], from the starting noise to the returned plans), so that a
     viewer can show the denoising; None (the default) records nothing.
+
+    `past` [E, C, D] (physical, oldest first) are executed states C, ..., 1 plan steps before each
+    start: they are inpainted before the start as the start itself is, so that a plan continues
+    the motion it is in (a state without velocities says where a body is, not where it is going).
+    The plans returned, and `init`, then hold H - C states, from the start on.
     """
-    (out,) = sample_batch(planner, [PlanRequest(goal, starts, seed, history, init)], settings, trace)
+    (out,) = sample_batch(planner, [PlanRequest(goal, starts, seed, history, init, past)], settings, trace)
     if isinstance(out, DogError):
         raise out
     return out
@@ -214,6 +221,9 @@ def sample_batch(
     sizes = [len(x) for x in starts]
     s = np.concatenate(starts)
     n_starts, n = len(s), settings.samples
+    past = _pasts(planner, requests, sizes)
+    c = past.shape[1]  # the plan's index of the start
+    h = planner.horizon - c  # the states returned, the start on
     if len(requests) == 1:
         goal, history, init = requests[0].goal, requests[0].history, requests[0].init
     else:
@@ -228,8 +238,8 @@ def sample_batch(
     diffusion, model, norm = planner.diffusion, planner.model, planner.normalizer
     device = planner.device
     noise = _Noise([r.seed for r in requests], [e * n for e in sizes], device)
-    starts_t = torch.from_numpy(s).to(device)
-    cond = norm.normalize(starts_t).repeat_interleave(n, dim=0)
+    known = torch.from_numpy(np.concatenate([past, s[:, None]], axis=1)).to(device)  # [E, C + 1, D]
+    cond = norm.normalize(known).repeat_interleave(n, dim=0)
     schedule = diffusion.timesteps(settings.method, settings.steps)
     if init is not None:
         t_warm = settings.warm_fraction * (diffusion.n_steps - 1)
@@ -254,12 +264,12 @@ def sample_batch(
             x0 = diffusion.x0_hat(model, x_in, t)
             if diffusion.config.clip_denoised:
                 x0 = x0.clamp(-1.0, 1.0)
-            x0 = torch.cat([cond[:, None], x0[:, 1:]], dim=1)
+            x0 = torch.cat([cond, x0[:, c + 1 :]], dim=1)
             if not guided:
                 return x0.detach(), None
             if not settings.through_model:
                 x0 = x0.detach().requires_grad_(True)
-            energy = goal.energy(norm.unnormalize(x0), history)
+            energy = goal.energy(norm.unnormalize(x0[:, c:]), history)
             finite = torch.isfinite(energy)
             (grad,) = torch.autograd.grad(
                 torch.where(finite, energy, 0.0).sum(), x_in if settings.through_model else x0
@@ -267,29 +277,30 @@ def sample_batch(
         finite &= torch.isfinite(grad).all(dim=(1, 2))
         bad |= ~finite
         grad = _normalise_grad(torch.where(finite[:, None, None], grad, 0.0), settings)
-        grad[:, 0] = 0.0
+        grad[:, : c + 1] = 0.0
         return x0.detach(), grad
 
     x = noise.draw((planner.horizon, planner.state_dim))
     if init is not None:
         init = np.asarray(init, dtype=np.float32)
-        if init.shape != (n_starts, n, planner.horizon, planner.state_dim) or not np.isfinite(init).all():
+        if init.shape != (n_starts, n, h, planner.state_dim) or not np.isfinite(init).all():
             raise DogError(
-                f"warm-start plans must be finite, shaped {(n_starts, n, planner.horizon, planner.state_dim)}; "
-                f"got {init.shape}"
+                f"warm-start plans must be finite, shaped {(n_starts, n, h, planner.state_dim)}; got {init.shape}"
             )
-        x0_init = norm.normalize(torch.from_numpy(init.reshape(-1, planner.horizon, planner.state_dim)).to(device))
+        full = np.concatenate([np.repeat(past[:, None], n, axis=1), init], axis=2)
+        x0_init = norm.normalize(torch.from_numpy(full.reshape(-1, planner.horizon, planner.state_dim)).to(device))
         t = schedule[0]
         x = diffusion.sqrt_abar[t] * x0_init.clamp(-1.0, 1.0) + diffusion.sqrt_1m_abar[t] * x
-    x[:, 0] = cond
+    x[:, : c + 1] = cond
 
     def physical(x: torch.Tensor) -> torch.Tensor:
-        phys = norm.unnormalize(x.clamp(-1.0, 1.0) if diffusion.config.clip_denoised else x)
-        phys[:, 0] = starts_t.repeat_interleave(n, dim=0)
+        """The plans from the start on, in physical units, the start exactly as given."""
+        phys = norm.unnormalize(x[:, c:].clamp(-1.0, 1.0) if diffusion.config.clip_denoised else x[:, c:])
+        phys[:, 0] = known[:, c].repeat_interleave(n, dim=0)
         return phys
 
     if trace is not None:
-        trace.append(physical(x).reshape(n_starts, n, planner.horizon, planner.state_dim).cpu().numpy())
+        trace.append(physical(x).reshape(n_starts, n, h, planner.state_dim).cpu().numpy())
     for k, t in enumerate(schedule):
         guided = bool(guide) and k >= guided_from
         step = settings.scale * _step_factor(settings, diffusion.noise_std(t), first_std)
@@ -298,7 +309,7 @@ def sample_batch(
         for _ in range(settings.guide_iters - 1 if guided else 0):
             _, grad = denoise(x, t, True)
             x = x - step * grad
-            x[:, 0] = cond
+            x[:, : c + 1] = cond
         x0, grad = denoise(x, t, guided)
         t_prev = schedule[k + 1] if k + 1 < len(schedule) else -1
         if settings.method == "ddpm":
@@ -308,9 +319,9 @@ def sample_batch(
             x = diffusion.ddim_step(x, x0, t, t_prev)
         if grad is not None:
             x = x - step * grad
-        x[:, 0] = cond
+        x[:, : c + 1] = cond
         if trace is not None:
-            trace.append(physical(x).reshape(n_starts, n, planner.horizon, planner.state_dim).cpu().numpy())
+            trace.append(physical(x).reshape(n_starts, n, h, planner.state_dim).cpu().numpy())
 
     phys = physical(x)
     with torch.no_grad():
@@ -326,7 +337,7 @@ def sample_batch(
     energy = total.reshape(shape).cpu().numpy()  # the hand-over to the host: once per call
     valid = ~bad.reshape(shape).cpu().numpy()
     followable = ~unfollowable.reshape(shape).cpu().numpy()
-    plans = phys.reshape(n_starts, n, planner.horizon, planner.state_dim).cpu().numpy()
+    plans = phys.reshape(n_starts, n, h, planner.state_dim).cpu().numpy()
     terms = {k: v.reshape(shape).cpu().numpy() for k, v in terms.items()}
     seconds = time.perf_counter() - t0
     out: list[Plan | DogError] = []
@@ -353,6 +364,24 @@ def sample_batch(
 def _spans(sizes: list[int]) -> list[tuple[int, int]]:
     ends = np.cumsum(sizes)
     return [(int(e - k), int(e)) for e, k in zip(ends, sizes)]
+
+
+def _pasts(planner: DiffusionPlanner, requests: list[PlanRequest], sizes: list[int]) -> np.ndarray:
+    """The requests' pasts as one array [E, C, D] (C = 0 without); checked finite and in shape."""
+    if requests[0].past is None:
+        return np.zeros((sum(sizes), 0, planner.state_dim), np.float32)
+    out = []
+    for r, e in zip(requests, sizes):
+        p = np.asarray(r.past, dtype=np.float32)
+        p = p[None] if p.ndim == 2 else p
+        c = p.shape[1] if p.ndim == 3 else -1
+        if p.shape != (e, c, planner.state_dim) or not 0 < c < planner.horizon - 1 or not np.isfinite(p).all():
+            raise DogError(
+                f"past states must be finite, shaped (starts, C, {planner.state_dim}) with 0 < C < "
+                f"{planner.horizon - 1}; got {p.shape}"
+            )
+        out.append(p)
+    return np.concatenate(out)
 
 
 def _stacked_history(requests: list[PlanRequest], sizes: list[int]) -> torch.Tensor | None:

@@ -66,9 +66,11 @@ class DoorWorld(NoSuite):
         return SamplerSettings(samples=8, method="ddim", steps=10, scale=0.1)
 
     def agent_defaults(self) -> AgentConfig:
-        """Replan every 64 env steps (three replans an episode), warm: replanned every 4 steps the
-        hand never opened the door, unguided or asked to (docs/door.md, "Why it replans rarely")."""
-        return AgentConfig(replan_every=64, max_steps=200, warm_start=True, path_velocity=0.0)
+        """Replan every 32 env steps, warm, each replan inpainting the 16 plan steps (64 env steps)
+        the hand has just executed: the observation has no velocities, and from the current state
+        alone the planner's plans from a half-open door began with it shut (docs/door.md, "Why
+        the plans need the past")."""
+        return AgentConfig(replan_every=32, max_steps=200, warm_start=True, path_velocity=0.0, context=16)
 
     def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
         if start is not None:
