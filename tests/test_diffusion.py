@@ -121,3 +121,50 @@ def test_inference_mish_is_the_same_function():
     with torch.enable_grad():
         exact = model(xt.requires_grad_(True), t)
     torch.testing.assert_close(fast, exact.detach(), atol=1e-5, rtol=1e-5)
+
+
+def _continue(diffusion, model, known: torch.Tensor, horizon: int) -> torch.Tensor:
+    """DDIM 10 plans [B, horizon, D] whose first len(known) steps are inpainted from `known` [B, K, D]."""
+    k = known.shape[1]
+    g = torch.Generator().manual_seed(1)
+    x = torch.randn((known.shape[0], horizon, known.shape[2]), generator=g)
+    schedule = diffusion.timesteps("ddim", 10)
+    for i, t in enumerate(schedule):
+        x[:, :k] = known
+        with torch.no_grad():
+            x0 = diffusion.x0_hat(model, x, t, known=k).clamp(-1, 1)
+        x0[:, :k] = known
+        x = diffusion.ddim_step(x, x0, t, schedule[i + 1] if i + 1 < len(schedule) else -1)
+    x[:, :k] = known
+    return x
+
+
+def test_a_known_prefix_teaches_the_network_to_continue_the_motion():
+    """Sequences that move up or down at one speed from a random place: from the current step
+    alone the direction is a coin flip; trained with known prefixes (and a mask channel), the
+    network continues the motion its inpainted past shows."""
+    torch.manual_seed(0)
+    diffusion = GaussianDiffusion(DiffusionConfig(n_steps=50, predict="v", known_prefix=3))
+    assert diffusion.extra_inputs() == 1
+    model = TemporalUnet(UnetConfig(state_dim=1, dim=16, dim_mults=(1, 2), groups=4, extra_inputs=1))
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    steps = torch.arange(8, dtype=torch.float32)[None, :, None]
+
+    def windows(n: int, g: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        v = torch.randint(0, 2, (n,), generator=g).float() * 2 - 1
+        start = torch.rand((n,), generator=g) * 0.6 - 0.3
+        return start[:, None, None] + 0.08 * v[:, None, None] * steps, v
+
+    g = torch.Generator().manual_seed(0)
+    for _ in range(400):
+        x0, _ = windows(64, g)
+        loss = diffusion.loss(model, x0, generator=g)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model.eval()
+    x0, v = windows(64, torch.Generator().manual_seed(5))
+    went = _continue(diffusion, model, x0[:, :3], 8)[:, -1, 0] - x0[:, 2, 0]
+    alone = _continue(diffusion, model, x0[:, 2:3], 6)[:, -1, 0] - x0[:, 2, 0]
+    assert (torch.sign(went) == v).float().mean() >= 0.9
+    assert (torch.sign(alone) == v).float().mean() <= 0.75  # the past is what told it

@@ -39,6 +39,11 @@ class DiffusionConfig:
     step-to-step position jitter in plans after 12k steps (the data's own is 0.003 m)."""
     clip_denoised: bool = True
     """Clip x0_hat to the normalised range [-1, 1] while sampling."""
+    known_prefix: int = 0
+    """Train the network to continue a known past: in each training window the first c + 1 plan
+    steps, c drawn from 0..known_prefix, are left clean (as plan step 0 always is) and a mask
+    channel marks them, so that sampling with up to that many executed past states inpainted
+    (`sample_plans(past=...)`) is what the network learned. 0: plan step 0 alone, no mask channel."""
 
     def __post_init__(self) -> None:
         if self.n_steps < 2:
@@ -81,11 +86,22 @@ class GaussianDiffusion(nn.Module):
         device round trip per reverse step."""
         return math.sqrt(1.0 - float(self._abar64[t]))
 
-    def _net(self, model: nn.Module, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        """The network's raw output, with the kinematic residual channels when configured."""
-        if self.kinematics is None:
-            return model(x_t, t)
-        return model(x_t, t, kinematic_residuals(x_t, self.sqrt_1m_abar[t], self.kinematics))
+    def extra_inputs(self) -> int:
+        """Channels `_net` adds to the network's input: kinematic residuals, the known-step mask."""
+        pairs = len(self.kinematics.pairs) if self.kinematics is not None else 0
+        return pairs + (1 if self.config.known_prefix else 0)
+
+    def _net(self, model: nn.Module, x_t: torch.Tensor, t: torch.Tensor, known: torch.Tensor | None) -> torch.Tensor:
+        """The network's raw output, with the kinematic residual and known-mask channels when
+        configured. `known` [B] counts each window's clean leading plan steps (None: 1)."""
+        extra = []
+        if self.kinematics is not None:
+            extra.append(kinematic_residuals(x_t, self.sqrt_1m_abar[t], self.kinematics))
+        if self.config.known_prefix:
+            counts = torch.ones(x_t.shape[0], device=x_t.device) if known is None else known.to(x_t.device)
+            steps = torch.arange(x_t.shape[1], device=x_t.device)
+            extra.append((steps[None, :] < counts[:, None]).to(x_t.dtype)[..., None])
+        return model(x_t, t, torch.cat(extra, dim=-1)) if extra else model(x_t, t)
 
     # -- training ----------------------------------------------------------------------------
     def q_sample(self, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
@@ -99,29 +115,41 @@ class GaussianDiffusion(nn.Module):
         generator: torch.Generator | None = None,
         rows: slice = slice(None),
     ) -> torch.Tensor:
-        """Mean squared error of the network's target on steps 1..H-1 (step 0 is inpainted), over
+        """Mean squared error of the network's target on the steps not inpainted (1..H-1, or past the
+        known prefix `DiffusionConfig.known_prefix` draws), over
         the batch's `rows`: the diffusion steps and noise are drawn for the whole batch `x0` (on the
         CPU generator), so each row's draw depends on the seed and its index alone."""
         b = x0.shape[0]
         t = torch.randint(0, self.n_steps, (b,), generator=generator)[rows].to(x0.device)
         noise = torch.randn(x0.shape, generator=generator)[rows].to(x0.device)
+        known = None
+        if self.config.known_prefix:  # drawn only then: other models' draws stay as they were
+            known = torch.randint(1, self.config.known_prefix + 2, (b,), generator=generator)[rows].to(x0.device)
         x0 = x0[rows]
         x_t = self.q_sample(x0, t, noise)
-        x_t[:, 0] = x0[:, 0]
-        pred = self._net(model, x_t, t)
+        clean = torch.zeros(x0.shape[:2], dtype=torch.bool, device=x0.device)
+        clean[:, 0] = True
+        if known is not None:
+            clean = torch.arange(x0.shape[1], device=x0.device)[None, :] < known[:, None]
+        x_t = torch.where(clean[..., None], x0, x_t)
+        pred = self._net(model, x_t, t, known)
         if self.config.predict == "x0":
             target = x0
         elif self.config.predict == "epsilon":
             target = noise
         else:
             target = self.sqrt_abar[t][:, None, None] * noise - self.sqrt_1m_abar[t][:, None, None] * x0
-        return (pred[:, 1:] - target[:, 1:]).pow(2).mean()
+        if known is None:
+            return (pred[:, 1:] - target[:, 1:]).pow(2).mean()
+        return (pred - target).pow(2).mean(dim=-1)[~clean].mean()
 
     # -- sampling ----------------------------------------------------------------------------
-    def x0_hat(self, model: nn.Module, x_t: torch.Tensor, t: int) -> torch.Tensor:
-        """The denoised estimate of x_0 from x_t at step t (differentiable through the model)."""
+    def x0_hat(self, model: nn.Module, x_t: torch.Tensor, t: int, known: int = 1) -> torch.Tensor:
+        """The denoised estimate of x_0 from x_t at step t (differentiable through the model), whose
+        first `known` plan steps are clean (inpainted)."""
         tt = torch.full((x_t.shape[0],), t, dtype=torch.long, device=x_t.device)
-        out = self._net(model, x_t, tt)
+        counts = None if known == 1 else torch.full((x_t.shape[0],), known, device=x_t.device)
+        out = self._net(model, x_t, tt, counts)
         if self.config.predict == "x0":
             return out
         if self.config.predict == "v":

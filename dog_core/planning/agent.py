@@ -281,7 +281,10 @@ class Agent:
                 init = warm_start_plans(last.plans, t - planned_at, self.planner.stride, states, *self.pairs)
                 init = fit_length(init, self.planner.horizon - (0 if past is None else past.shape[1]))
         hist = torch.from_numpy(np.nan_to_num(history)) if goal.needs_history and history is not None else None
-        plan = self.sampler(self.planner, goal, states, settings, seed=seed, history=hist, init=init, past=past)
+        with_past = (
+            {} if past is None else {"past": past}
+        )  # a sampler without the option still serves agents without a past
+        plan = self.sampler(self.planner, goal, states, settings, seed=seed, history=hist, init=init, **with_past)
         if self.config.retry_unfollowable and plan.followable is not None:
             self._retry_stuck(plan, goal, states, settings, seed, hist, past)
         plan.goal_version = version
@@ -301,10 +304,10 @@ class Agent:
             return
         sub_goal = GoalBatch([goal.goals[e] for e in stuck]) if isinstance(goal, GoalBatch) else goal
         sub_hist = hist[torch.from_numpy(stuck)] if hist is not None and hist.dim() == 3 else hist
-        sub_past = None if past is None else past[stuck]
+        sub_past = {} if past is None else {"past": past[stuck]}
         again_seed = None if seed is None else seed + 1_000_003
         again = self.sampler(
-            self.planner, sub_goal, states[stuck], settings, seed=again_seed, history=sub_hist, past=sub_past
+            self.planner, sub_goal, states[stuck], settings, seed=again_seed, history=sub_hist, **sub_past
         )
         better = again.followable.any(axis=1)
         for k, e in enumerate(stuck):

@@ -261,7 +261,7 @@ def sample_batch(
         nonlocal bad
         with torch.enable_grad():
             x_in = x_n.detach().requires_grad_(guided and settings.through_model)
-            x0 = diffusion.x0_hat(model, x_in, t)
+            x0 = diffusion.x0_hat(model, x_in, t, known=c + 1)
             if diffusion.config.clip_denoised:
                 x0 = x0.clamp(-1.0, 1.0)
             x0 = torch.cat([cond, x0[:, c + 1 :]], dim=1)

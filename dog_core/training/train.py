@@ -97,9 +97,9 @@ def train_planner(
         kinematics = KinematicConfig.for_dims(
             scene.state_dims, normalizer, config.stride, scene.dt, scene.kinematic_positions
         )
-        unet = replace(unet, extra_inputs=len(kinematics.pairs))
-    model = TemporalUnet(unet)
     diffusion = GaussianDiffusion(config.diffusion, kinematics)
+    unet = replace(unet, extra_inputs=diffusion.extra_inputs())
+    model = TemporalUnet(unet)
     states = normalizer.normalize(torch.from_numpy(flat.states))
 
     states, diffusion = states.to(placement.device), diffusion.to(placement.device)
@@ -135,7 +135,9 @@ def scene_defaults(scene: Scene) -> tuple[PlannerTrainConfig, ExecutorTrainConfi
     planner = PlannerTrainConfig(
         horizon=scene.plan_horizon,
         stride=scene.plan_stride,
-        diffusion=DiffusionConfig(n_steps=scene.diffusion_steps, predict=scene.predict),
+        diffusion=DiffusionConfig(
+            n_steps=scene.diffusion_steps, predict=scene.predict, known_prefix=scene.known_prefix
+        ),
     )
     p_steps, e_steps = scene.train_steps
     planner = replace(

@@ -54,6 +54,8 @@ class Scene:
     """What the planner's network predicts ('v', 'x0', 'epsilon'; see DiffusionConfig)."""
     diffusion_steps: int = 1000
     """N, the planner's noise schedule length."""
+    known_prefix: int = 0
+    """Past plan steps the planner learns to continue from (`DiffusionConfig.known_prefix`)."""
     train_steps: tuple[int, int] = (12_000, 20_000)
     """Default training steps of (planner, executor), sized for the time budget on 2 CPU cores."""
     ends_on_arrival: bool = True
