@@ -89,3 +89,14 @@ def test_the_agent_replans_with_the_past_it_has_lived(planner):
     assert np.isfinite(rollout.states).all()
     lengths = [p.plans.shape[2] for p in rollout.plans]
     assert lengths == [planner.horizon, planner.horizon - 1, planner.horizon - 2, planner.horizon - 2]
+
+
+def test_train_takes_the_known_prefix_and_refuses_one_past_the_plan():
+    from dog_core.cli import parse
+    from dog_core.commands.train import configs
+
+    _, _, planner_cfg, _, _ = configs(parse(["train", "--scene", "door", "--out", "x", "--known-prefix", "16"]))
+    assert planner_cfg.diffusion.known_prefix == 16
+    assert configs(parse(["train", "--scene", "door", "--out", "x"]))[2].diffusion.known_prefix == 0
+    with pytest.raises(DogError, match="--known-prefix must be in 0..30"):
+        configs(parse(["train", "--scene", "door", "--out", "x", "--known-prefix", "31"]))

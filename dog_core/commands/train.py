@@ -33,6 +33,8 @@ class Train(SceneFlags, DeviceFlags):
     """planner U-Net level widths (default 1 2 4)"""
     activation: Literal["mish", "silu"] | None = None
     """planner U-Net activation (default mish)"""
+    known_prefix: int | None = None
+    """train the planner to continue up to this many known past plan steps (default: the scene's, 0)"""
     planner_only: bool = False
     executor_only: bool = False
     baseline: bool = False
@@ -63,6 +65,11 @@ def configs(args: Train):
         for k, v in (("dim", args.dim), ("dim_mults", args.dim_mults), ("activation", args.activation))
         if v is not None
     }
+    if args.known_prefix is not None:
+        horizon = shape.get("horizon", planner_cfg.horizon)
+        if not 0 <= args.known_prefix < horizon - 1:
+            raise DogError(f"--known-prefix must be in 0..{horizon - 2}, got {args.known_prefix}")
+        shape["diffusion"] = replace(planner_cfg.diffusion, known_prefix=args.known_prefix)
     planner_cfg = replace(
         planner_cfg, loop=replace(planner_cfg.loop, **p_loop), unet=replace(planner_cfg.unet, **net), **shape
     )
