@@ -281,9 +281,8 @@ class Agent:
                 init = warm_start_plans(last.plans, t - planned_at, self.planner.stride, states, *self.pairs)
                 init = fit_length(init, self.planner.horizon - (0 if past is None else past.shape[1]))
         hist = torch.from_numpy(np.nan_to_num(history)) if goal.needs_history and history is not None else None
-        with_past = (
-            {} if past is None else {"past": past}
-        )  # a sampler without the option still serves agents without a past
+        # Handed only when there is one: a sampler without the option still serves agents without a past.
+        with_past = {} if past is None else {"past": past}
         plan = self.sampler(self.planner, goal, states, settings, seed=seed, history=hist, init=init, **with_past)
         if self.config.retry_unfollowable and plan.followable is not None:
             self._retry_stuck(plan, goal, states, settings, seed, hist, past)
