@@ -127,10 +127,8 @@ class GaussianDiffusion(nn.Module):
             known = torch.randint(1, self.config.known_prefix + 2, (b,), generator=generator)[rows].to(x0.device)
         x0 = x0[rows]
         x_t = self.q_sample(x0, t, noise)
-        clean = torch.zeros(x0.shape[:2], dtype=torch.bool, device=x0.device)
-        clean[:, 0] = True
-        if known is not None:
-            clean = torch.arange(x0.shape[1], device=x0.device)[None, :] < known[:, None]
+        counts = known if known is not None else torch.ones(x0.shape[0], device=x0.device)
+        clean = torch.arange(x0.shape[1], device=x0.device)[None, :] < counts[:, None]
         x_t = torch.where(clean[..., None], x0, x_t)
         pred = self._net(model, x_t, t, known)
         if self.config.predict == "x0":
