@@ -100,3 +100,9 @@ def test_train_takes_the_known_prefix_and_refuses_one_past_the_plan():
     assert configs(parse(["train", "--scene", "door", "--out", "x"]))[2].diffusion.known_prefix == 0
     with pytest.raises(DogError, match="--known-prefix must be in 0..30"):
         configs(parse(["train", "--scene", "door", "--out", "x", "--known-prefix", "31"]))
+
+
+def test_a_context_longer_than_the_plan_is_refused_before_anything_runs(planner):
+    config = replace(WORLD.agent_defaults(), context=planner.horizon - 1)
+    with pytest.raises(DogError, match=f"at most {planner.horizon - 2}"):
+        Agent(planner, None, Goal([]), SETTINGS, config)

@@ -220,6 +220,10 @@ class Agent:
         self.goal, self.settings, self.config = goal, settings, config
         if any(d >= planner.state_dim for d in config.held_dims):
             raise DogError(f"held_dims {config.held_dims} name dims past the planner's {planner.state_dim}")
+        if config.context > planner.horizon - 2:
+            raise DogError(
+                f"context {config.context}: the planner's plans hold {planner.horizon} states, so at most {planner.horizon - 2}"
+            )
         self.pairs = position_velocity_pairs(planner)
         self._lock = threading.Lock()
         self._goal_version = 0
