@@ -213,7 +213,7 @@ def test_reward_goal_stands_longer_than_speed_alone_on_medium_replay():
 
 def test_bc_baseline_stays_up_for_a_while():
     policy = load_bc(ASSETS / "checkpoints" / LEVEL_CHECKPOINTS["medium-expert"])
-    m = run_policy(policy, gym.make("Hopper-v5"), 2, max_steps=100)
+    m = run_policy(policy, get_world("hopper"), 2, max_steps=100)
     assert (m["steps"] == 100).all() and (m["speed"] > 0.3).all()
 
 

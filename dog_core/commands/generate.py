@@ -14,27 +14,28 @@ class Generate(SceneFlags):
     """Write a scene's offline dataset (Minari; no goals stored)."""
 
     steps: int | None = None
-    """env steps (default: mazes 1000000; hopper 200000 per level; door 300000)"""
+    """env steps (default: mazes 1000000; hopper, halfcheetah, walker2d 200000 per level; door 300000)"""
     seed: int = 0
     """random seed"""
     dataset_id: str | None = None
     """Minari dataset id (default: the scene's, e.g. dog/maze2d-open-v0)"""
     action_noise: float | None = None
-    """action noise std (default: mazes 0.5, hopper 0, door 0.02)"""
+    """action noise std (default: mazes 0.5, hopper, halfcheetah, walker2d 0, door 0.02)"""
     episode_steps: int | None = None
     """mazes: the episode length the stream is cut into (default 1000)"""
     level: str | None = None
-    """hopper: medium, medium-replay, expert, medium-expert, speeds, gaits, a comma list, or all (default all)"""
+    """hopper, halfcheetah, walker2d: medium, medium-replay, expert, medium-expert (hopper: also speeds, gaits),
+    a comma list, or all (default all)"""
     policy: str | None = None
-    """hopper: behaviour policy dir to record (default assets/policies/hopper)"""
+    """hopper, halfcheetah, walker2d: behaviour policy dir to record (default assets/policies/SCENE)"""
     policy_out: str | None = None
-    """hopper: train a new ARS behaviour policy (seeded by --seed) into this dir"""
+    """hopper, halfcheetah, walker2d: train a new ARS behaviour policy (seeded by --seed) into this dir"""
     ars_iterations: int | None = None
-    """hopper: ARS updates with --policy-out"""
+    """hopper, halfcheetah, walker2d: ARS updates with --policy-out"""
     tall_iterations: int | None = None
     """hopper: ARS updates fine-tuning the expert into the tall gait with --policy-out"""
     workers: int | None = None
-    """hopper, door: rollout processes (default: the CPU count, at most 8)"""
+    """hopper, halfcheetah, walker2d, door: rollout processes (default: the CPU count, at most 8)"""
     quiet: bool = False
     """no progress bar"""
 

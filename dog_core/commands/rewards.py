@@ -15,7 +15,7 @@ class Rewards(DeviceFlags, SamplerFlags, AgentFlags):
     """Reward table: DOG towards speed vs BC vs the dataset, per level."""
 
     scene: str = "hopper"
-    """a scene with a reward table (hopper)"""
+    """a scene with a reward table (hopper, halfcheetah, walker2d)"""
     levels: str = "medium,medium-replay,medium-expert"
     """comma-separated levels"""
     episodes: int = 10

@@ -66,24 +66,41 @@ D4RL_REF_MIN_SCORE = -20.272305
 D4RL_REF_MAX_SCORE = 3234.3
 
 
-def parse_levels(text: str) -> tuple[str, ...]:
+@dataclass(frozen=True)
+class DataBody:
+    """Whose D4RL-style levels these are: the recording machinery here serves every locomotion body
+    (the hopper, and `dog_core.worlds.locomotion`'s HalfCheetah and Walker2d)."""
+
+    name: str
+    """Names the dataset ids (`dog/<name>-<level>-v0`)."""
+    env_id: str
+    ref_min_score: float
+    """D4RL's random and expert reference returns, for normalised scores."""
+    ref_max_score: float
+    levels: tuple[str, ...]
+
+
+HOPPER_DATA = DataBody("hopper", ENV_ID, D4RL_REF_MIN_SCORE, D4RL_REF_MAX_SCORE, LEVELS)
+
+
+def parse_levels(text: str, body: DataBody = HOPPER_DATA) -> tuple[str, ...]:
     """`all` or a comma-separated list of levels, in the canonical order; unknown ones are a DogError."""
     parts = [p.strip() for p in text.split(",") if p.strip()]
     if parts == ["all"]:
-        return LEVELS
-    bad = [p for p in parts if p not in LEVELS]
+        return body.levels
+    bad = [p for p in parts if p not in body.levels]
     if bad or not parts:
-        raise DogError(f"unknown hopper level {', '.join(bad) or text!r}; levels: {', '.join(LEVELS)} or all")
-    return tuple(lv for lv in LEVELS if lv in parts)
+        raise DogError(f"unknown {body.name} level {', '.join(bad) or text!r}; levels: {', '.join(body.levels)} or all")
+    return tuple(lv for lv in body.levels if lv in parts)
 
 
-def dataset_id_for(level: str, namespace: str = "dog") -> str:
-    return f"{namespace}/hopper-{level}-v0"
+def dataset_id_for(level: str, namespace: str = "dog", body: DataBody = HOPPER_DATA) -> str:
+    return f"{namespace}/{body.name}-{level}-v0"
 
 
-def level_of(dataset_id: str) -> str | None:
+def level_of(dataset_id: str, body: DataBody = HOPPER_DATA) -> str | None:
     """The level whose data `dataset_id` names (`dataset_id_for`'s inverse), or None."""
-    return next((lv for lv in LEVELS if dataset_id == dataset_id_for(lv)), None)
+    return next((lv for lv in body.levels if dataset_id == dataset_id_for(lv, body=body)), None)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -178,12 +195,12 @@ def train_behaviour(
     return Behaviour(best.policy, medium.policy, expert_meta, medium_meta, training)
 
 
-def load_behaviour(directory: str | Path) -> Behaviour:
+def load_behaviour(directory: str | Path, scene: str = "hopper") -> Behaviour:
     """Read the files `train_behaviour` wrote; anything missing or corrupt is a one-line DogError."""
     d = Path(directory)
     if not d.is_dir():
         raise DogError(
-            f"no behaviour policy at {d}; train one with `python -m dog_core generate --scene hopper --policy-out {d}`"
+            f"no behaviour policy at {d}; train one with `python -m dog_core generate --scene {scene} --policy-out {d}`"
         )
     expert, expert_meta = LinearPolicy.load(d / "expert")
     medium, medium_meta = LinearPolicy.load(d / "medium")
@@ -306,9 +323,11 @@ def replay_training(behaviour: Behaviour, workers: int, progress: bool = True) -
 # Writing
 
 
-def write_episodes(dataset_id: str, episodes: list[Episode], description: str, algorithm_name: str) -> None:
+def write_episodes(
+    dataset_id: str, episodes: list[Episode], description: str, algorithm_name: str, body: DataBody = HOPPER_DATA
+) -> None:
     """Write episodes (with the env's rewards, terminations and truncations) as a Minari dataset of
-    Hopper-v5; on any failure or Ctrl-C, remove what was written."""
+    the body's env; on any failure or Ctrl-C, remove what was written."""
     from minari.data_collector import EpisodeBuffer
 
     from dog_core.data.minari_writer import check_dataset_id_free, create_dataset_or_nothing
@@ -331,19 +350,19 @@ def write_episodes(dataset_id: str, episodes: list[Episode], description: str, a
     create_dataset_or_nothing(
         dataset_id,
         buffers,
-        env=ENV_ID,
-        eval_env=ENV_ID,
+        env=body.env_id,
+        eval_env=body.env_id,
         algorithm_name=algorithm_name,
         code_permalink="dog_core/worlds/hopper/datasets.py",
         description=description,
-        ref_min_score=D4RL_REF_MIN_SCORE,
-        ref_max_score=D4RL_REF_MAX_SCORE,
+        ref_min_score=body.ref_min_score,
+        ref_max_score=body.ref_max_score,
     )
 
 
 @dataclass(frozen=True)
-class HopperGenerateConfig:
-    """Which hopper datasets to write and how big."""
+class GenerateLevelsConfig:
+    """Which of a locomotion body's datasets to write and how big."""
 
     levels: tuple[str, ...] = LEVELS
     steps: int = 200_000
@@ -357,6 +376,7 @@ class HopperGenerateConfig:
     namespace: str = "dog"
     dataset_id: str | None = None
     """Overrides the id of the single level asked for."""
+    body: DataBody = HOPPER_DATA
 
     def __post_init__(self) -> None:
         if self.steps <= 0:
@@ -369,7 +389,7 @@ class HopperGenerateConfig:
             raise DogError(f"--workers must be positive, got {self.workers}")
 
     def dataset_id_for(self, level: str) -> str:
-        return self.dataset_id or dataset_id_for(level, self.namespace)
+        return self.dataset_id or dataset_id_for(level, self.namespace, self.body)
 
 
 @dataclass
@@ -394,7 +414,7 @@ class DatasetReport:
 
 
 def generate(
-    config: HopperGenerateConfig,
+    config: GenerateLevelsConfig,
     behaviour: Behaviour,
     progress: bool = True,
     on_written: Callable[[DatasetReport], None] | None = None,
@@ -404,14 +424,14 @@ def generate(
 
     for level in config.levels:
         check_dataset_id_free(config.dataset_id_for(level))
-    ars = behaviour.training["config"]
+    ars, body = behaviour.training["config"], config.body
     src = (
-        f"ARS V2-t linear policy trained on {ENV_ID} (seed {ars['seed']}, {ars['directions']} directions, "
+        f"ARS V2-t linear policy trained on {body.env_id} (seed {ars['seed']}, {ars['directions']} directions, "
         f"top {ars['top_directions']}, step {ars['step_size']}, noise {ars['noise']})"
     )
     made: dict[str, list[Episode]] = {}
     reports = []
-    with RolloutPool(ENV_ID, 1000, config.workers) as pool:
+    with RolloutPool(body.env_id, ars["max_episode_steps"], config.workers) as pool:
 
         def episodes_of(level: str) -> tuple[list[Episode], list[str]]:
             if level in made:
@@ -429,7 +449,7 @@ def generate(
                         "the behaviour policy dir lacks tall.safetensors/.json, which `gaits` records; "
                         "train one with `python -m dog_core generate --scene hopper --policy-out DIR`"
                     )
-            seed = np.random.default_rng([config.seed, LEVELS.index(level)]).integers(0, 2**31 - 1)
+            seed = np.random.default_rng([config.seed, body.levels.index(level)]).integers(0, 2**31 - 1)
             biased = level in ("speeds", "gaits")
             eps = record(policy, pool, config.steps, int(seed), config.action_noise, progress, level, biased, second)
             made[level] = eps
@@ -440,7 +460,7 @@ def generate(
             if level == "medium-expert":
                 (med, _), (exp, _) = episodes_of("medium"), episodes_of("expert")
                 eps, notes = med + exp, []
-                what = f"the union of hopper-medium and hopper-expert ({config.steps} steps each)"
+                what = f"the union of {body.name}-medium and {body.name}-expert ({config.steps} steps each)"
             else:
                 eps, notes = episodes_of(level)
                 what = {
@@ -465,8 +485,9 @@ def generate(
             write_episodes(
                 dataset_id,
                 eps,
-                description=f"hopper {level}: {what}{noise}; reset seeds from seed {config.seed}. Policy: {src}.",
+                description=f"{body.name} {level}: {what}{noise}; reset seeds from seed {config.seed}. Policy: {src}.",
                 algorithm_name="ars-v2t-linear",
+                body=body,
             )
             rets = np.array([e.ret for e in eps])
             reports.append(

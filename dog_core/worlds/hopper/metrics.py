@@ -10,12 +10,18 @@ D4RL_HOPPER_RANDOM = -20.272305
 D4RL_HOPPER_EXPERT = 3234.3
 
 
-def normalized_return(ret: np.ndarray | float) -> np.ndarray:
-    """D4RL's score: 100 (R - random) / (expert - random)."""
-    return 100.0 * (np.asarray(ret, dtype=np.float64) - D4RL_HOPPER_RANDOM) / (D4RL_HOPPER_EXPERT - D4RL_HOPPER_RANDOM)
+HOPPER_REFS = (D4RL_HOPPER_RANDOM, D4RL_HOPPER_EXPERT)
 
 
-def episode_metrics(rollout: Rollout, x_travel: np.ndarray, dt: float, z_dim: int = 0) -> dict[str, np.ndarray]:
+def normalized_return(ret: np.ndarray | float, refs: tuple[float, float] = HOPPER_REFS) -> np.ndarray:
+    """D4RL's score: 100 (R - random) / (expert - random), with `refs` = (random, expert)."""
+    low, high = refs
+    return 100.0 * (np.asarray(ret, dtype=np.float64) - low) / (high - low)
+
+
+def episode_metrics(
+    rollout: Rollout, x_travel: np.ndarray, dt: float, z_dim: int = 0, refs: tuple[float, float] = HOPPER_REFS
+) -> dict[str, np.ndarray]:
     """Per episode: steps alive, forward speed (x travelled / time), mean torso height, return, fell."""
     steps = rollout.done_step.astype(np.float64)
     z = np.array([np.nanmean(s[: int(n) + 1, z_dim]) for s, n in zip(rollout.states, steps)])
@@ -25,7 +31,7 @@ def episode_metrics(rollout: Rollout, x_travel: np.ndarray, dt: float, z_dim: in
         "speed": x_travel / np.maximum(steps * dt, dt),
         "height": z,
         "return": ret,
-        "normalized_return": normalized_return(ret),
+        "normalized_return": normalized_return(ret, refs),
         "fell": rollout.terminated.astype(np.float64),
     }
 

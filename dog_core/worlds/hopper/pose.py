@@ -24,10 +24,11 @@ def integrate_x(x0: float | np.ndarray, vx: np.ndarray, dt: float) -> np.ndarray
 
 
 class HopperPoser:
-    """Capsule segments of the hopper model for any (x, state) pose."""
+    """Capsule segments of a planar body's model (the hopper's, HalfCheetah's, Walker2d's: qpos is
+    x then the observation's first `pose_dims` entries) for any (x, state) pose."""
 
-    def __init__(self, model: mujoco.MjModel) -> None:
-        self.model = model
+    def __init__(self, model: mujoco.MjModel, pose_dims: int = POSE_DIMS, vx: int = VX) -> None:
+        self.model, self.pose_dims, self.vx = model, pose_dims, vx
         self.data = mujoco.MjData(model)
         self.geoms = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE]
         self.radii = model.geom_size[self.geoms, 0].astype(np.float32)
@@ -38,7 +39,7 @@ class HopperPoser:
         """[G, 2, 3] float32: each capsule's end-cap centres for qpos = (x, the state's pose dims)."""
         d = self.data
         d.qpos[0] = x
-        d.qpos[1 : 1 + POSE_DIMS] = state[:POSE_DIMS]
+        d.qpos[1 : 1 + self.pose_dims] = state[: self.pose_dims]
         mujoco.mj_kinematics(self.model, d)
         pos = d.geom_xpos[self.geoms]
         axis = d.geom_xmat[self.geoms].reshape(-1, 3, 3)[:, :, 2] * self.half_lengths[:, None]
@@ -47,7 +48,7 @@ class HopperPoser:
     def plan_segments(self, x0: float, plan: np.ndarray, dt: float, every: int = 4) -> np.ndarray:
         """[P, G, 2, 3]: ghost poses of plan [H, D] (every `every`-th step after the start), with x
         integrated from the planned vx at `dt` seconds per plan step."""
-        x = integrate_x(x0, plan[:, VX], dt)
+        x = integrate_x(x0, plan[:, self.vx], dt)
         steps = range(every, len(plan), every)
         return (
             np.stack([self.segments(float(x[k]), plan[k]) for k in steps])

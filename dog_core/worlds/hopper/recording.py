@@ -15,10 +15,12 @@ FLOOR = ((29.0, 0.0, -0.01), (31.0, 1.0, 0.01))
 
 
 class HopperRecordingView:
-    """`RecordingView` of Hopper-v5; each episode's x is integrated from its vx (`integrate_x`)."""
+    """`RecordingView` of Hopper-v5 (or another planar body, given its dims); each episode's x is
+    integrated from its vx (`integrate_x`)."""
 
-    def __init__(self, model: mujoco.MjModel, dt: float) -> None:
-        self.poser, self.dt = HopperPoser(model), float(dt)
+    def __init__(self, model: mujoco.MjModel, dt: float, z: int = Z, vx: int = VX) -> None:
+        self.poser = HopperPoser(model, pose_dims=vx, vx=vx)  # the observation: qpos[1:], then qvel from vx
+        self.dt, self.z, self.vx = float(dt), z, vx
         self._x: dict[str, tuple[float, float]] = {}  # episode -> (x, last vx)
 
     def log_static(self, rec) -> None:
@@ -41,21 +43,21 @@ class HopperRecordingView:
     def log_state(self, rec, episode: str, state: np.ndarray) -> None:
         import rerun as rr
 
-        x = self._advance_x(episode, float(state[VX]))
+        x = self._advance_x(episode, float(state[self.vx]))
         segs = self.poser.segments(x, state)
         rec.log(
             f"world/{episode}/body",
             rr.LineStrips3D(np.ascontiguousarray(segs, np.float32), radii=self.poser.radii, colors=[(204, 153, 102)]),
         )
-        rec.log(f"speed/{episode}", rr.Scalars(float(state[VX])))
-        rec.log(f"height/{episode}", rr.Scalars(float(state[Z])))
+        rec.log(f"speed/{episode}", rr.Scalars(float(state[self.vx])))
+        rec.log(f"height/{episode}", rr.Scalars(float(state[self.z])))
 
     def log_plans(self, rec, episode: str, plans: np.ndarray, energy: np.ndarray, chosen: int) -> None:
         import rerun as rr
 
         x0 = self._x.get(episode, (0.0, None))[0]
-        x = integrate_x(np.full(len(plans), x0), plans[..., VX], self.dt)
-        torso = np.stack([x, np.zeros_like(x), plans[..., Z]], axis=-1).astype(np.float32)
+        x = integrate_x(np.full(len(plans), x0), plans[..., self.vx], self.dt)
+        torso = np.stack([x, np.zeros_like(x), plans[..., self.z]], axis=-1).astype(np.float32)
         ghosts = self.poser.plan_segments(x0, plans[chosen], self.dt)
         rec.log(f"world/{episode}/plans", rr.LineStrips3D(torso, radii=0.004, colors=energy_colors(energy)))
         rec.log(

@@ -1,12 +1,13 @@
-"""Episodes of an affine policy on Hopper-v5, in this process or spread over worker processes: what
-ARS trains on and what the datasets record. For Hopper-v5 with its default parameters a step is
-done on MuJoCo directly (`hopper_step`), about 1.4x gymnasium's `env.step` with the same floats."""
+"""Episodes of an affine policy on a locomotion env, in this process or spread over worker
+processes: what ARS trains on and what the datasets record. For Hopper-v5, Walker2d-v5 and
+HalfCheetah-v5 with their default parameters a step is done on MuJoCo directly (`direct_step`),
+about 1.4x gymnasium's `env.step` with the same floats."""
 
 from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
@@ -15,6 +16,25 @@ import numpy as np
 
 from dog_core.errors import DogError
 from dog_core.worlds.hopper.env import hopper_step, is_default_hopper_v5
+from dog_core.worlds.locomotion.env import (
+    halfcheetah_step,
+    is_default_halfcheetah_v5,
+    is_default_walker2d_v5,
+    walker2d_step,
+)
+
+
+def direct_step(u) -> Callable | None:
+    """The direct MuJoCo step (`hopper_step` and its peers) for an unwrapped env with its default
+    parameters, or None for any other env (which then goes through `env.step`)."""
+    for is_default, step in (
+        (is_default_hopper_v5, hopper_step),
+        (is_default_walker2d_v5, walker2d_step),
+        (is_default_halfcheetah_v5, halfcheetah_step),
+    ):
+        if is_default(u):
+            return step
+    return None
 
 
 @dataclass
@@ -40,10 +60,10 @@ class Episode:
 class EpisodeRunner:
     """Runs episodes of an affine policy in one env, each from `env.reset(seed=...)`.
 
-    For gymnasium's Hopper-v5 with its default parameters the step is done on MuJoCo directly
-    (same physics call, observation, reward and health check as `HopperEnv.step`, without the
-    wrappers, the info dict and `mj_rnePostConstraint`, whose outputs Hopper never reads); any
-    other env goes through `env.step`.
+    For gymnasium's Hopper-v5, Walker2d-v5 and HalfCheetah-v5 with their default parameters the
+    step is done on MuJoCo directly (same physics call, observation, reward and health check as the
+    env's `step`, without the wrappers, the info dict and `mj_rnePostConstraint`, whose outputs
+    these bodies never read); any other env goes through `env.step`.
     """
 
     def __init__(self, env_id: str, max_episode_steps: int, direct: bool = True) -> None:
@@ -59,7 +79,8 @@ class EpisodeRunner:
         self.action_dtype = space.dtype
         self.obs_dim = int(self.env.observation_space.shape[0])
         self.act_dim = int(space.shape[0])
-        self.direct = direct and is_default_hopper_v5(self.env.unwrapped)
+        self.direct_step = direct_step(self.env.unwrapped) if direct else None
+        self.direct = self.direct_step is not None
 
     def run(
         self,
@@ -120,8 +141,8 @@ class EpisodeRunner:
         return len(act), False
 
     def _loop_direct(self, w, b, noise, obs, act, rew) -> tuple[int, bool]:
-        """HopperEnv.step's arithmetic, in the same order, so the floats come out the same."""
-        u = self.env.unwrapped
+        """The env's step arithmetic, in the same order, so the floats come out the same."""
+        u, step = self.env.unwrapped, self.direct_step
         model, data, nstep, dt = u.model, u.data, u.frame_skip, u.dt
         lo, hi = self.action_low, self.action_high
         per_step = w.ndim == 3
@@ -131,7 +152,7 @@ class EpisodeRunner:
                 a += noise[t]
             np.clip(a, lo, hi, out=a)
             act[t] = a
-            rew[t], healthy = hopper_step(model, data, act[t], nstep, dt, obs[t + 1])
+            rew[t], healthy = step(model, data, act[t], nstep, dt, obs[t + 1])
             if not healthy:
                 return t + 1, True
         return len(act), False

@@ -53,11 +53,11 @@ class HopperWorld(NoSuite):
     seed 1000 s + e) and ends when it falls (the env's own health test) or after max_steps."""
 
     def __init__(self) -> None:
-        from dog_core.worlds.hopper.rewards import RewardTable
+        from dog_core.worlds.hopper.rewards import hopper_reward_table
 
         self.scene = HOPPER
         self.draw = DrawSpec(floor_dims=None, view="hopper")
-        self.reward_table = RewardTable()
+        self.reward_table = hopper_reward_table()
 
     obstacle_avoid = ""
     """No obstacles on the hopper's floor, so no avoid term to add."""
@@ -148,7 +148,7 @@ class HopperWorld(NoSuite):
         from dog_core.worlds.hopper.ars import ARSConfig
         from dog_core.worlds.hopper.datasets import (
             DEFAULT_POLICY_DIR,
-            HopperGenerateConfig,
+            GenerateLevelsConfig,
             load_behaviour,
             parse_levels,
             train_behaviour,
@@ -163,8 +163,8 @@ class HopperWorld(NoSuite):
         if config.tall_iterations is not None and config.policy_out is None:
             raise DogError("--tall-iterations fine-tunes a new tall gait: give it with --policy-out")
         workers = config.workers if config.workers is not None else max(1, min(os.cpu_count() or 1, 8))
-        defaults = HopperGenerateConfig()
-        cfg = HopperGenerateConfig(
+        defaults = GenerateLevelsConfig()
+        cfg = GenerateLevelsConfig(
             levels=parse_levels(config.level or "all"),
             steps=defaults.steps if config.steps is None else config.steps,
             seed=config.seed,
