@@ -121,3 +121,19 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
         assert np.isfinite(session.state).all()
     finally:
         client.close()
+
+
+@pytest.mark.parametrize("name", ["halfcheetah", "walker2d"])
+def test_other_planar_bodies_get_their_scenarios_as_presets_and_their_guard(name):
+    """The view serves HalfCheetah and Walker2d too: their scenarios are its presets, and the
+    stay-up slider weighs the body's own guard (the cheetah's two pitch bounds)."""
+    from dog_core.worlds.registry import get_world
+    from playground.views.hopper import presets_for
+
+    world = get_world(name)
+    presets = presets_for(world)
+    assert presets == {"unguided": (0.0, 0.0, 0.0), "faster": (1.0, 0.0, 100.0), "slower": (-1.0, 0.0, 0.0)}
+    dims = world.scene.state_dims
+    spec = hopper_goal_spec(HopperWeights(0.5, 0.0, 30.0), dims, world.stay_up)
+    assert spec.count(",w=30") == world.stay_up.count(";") + 1
+    assert slider_weights(spec, dims, world.stay_up) == (0.5, 0.0, 30.0)

@@ -1,8 +1,9 @@
-"""The hopper view: the robot in MuJoCo physics, its plan as ghost poses.
+"""The hopper view, for every planar body (the hopper, HalfCheetah, Walker2d): the robot in MuJoCo
+physics, its plan as ghost poses.
 
 Sliders set the weights of the goal terms, forward speed (+ faster, - slower), torso height
-(+ higher, - lower) and a stay-up guard (keep the planned torso up); presets set them for the
-paper's four goals (and the scale, replan interval and held vx their scenario is measured with).
+(+ higher, - lower) and the world's stay-up guard (the hopper's keeps the planned torso up, the
+cheetah's its pitch level); presets set them for the world's scenarios.
 Every change re-samples the guided plan distribution from the current state: the chosen plan is
 drawn as a row of ghost poses (planned states through forward kinematics) and every plan's torso
 path as a thin line coloured by energy. A fall ends a rollout.
@@ -23,10 +24,9 @@ from dog_core.goals import Goal, parse_goal
 from dog_core.goals.terms import Bound, Extremize
 from dog_core.planning.guided import Plan, SamplerSettings
 from dog_core.recording import energy_colors
-from dog_core.worlds.hopper.env import STATE_DIMS, VX, Z
-from dog_core.worlds.hopper.episodes import HopperEpisodes
+from dog_core.worlds.hopper.env import STATE_DIMS
 from dog_core.worlds.hopper.pose import HopperPoser, integrate_x
-from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS, STAY_UP_Z
+from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS, STAY_UP
 from playground.plan_fan import (
     FAN_STYLE,
     best_plans,
@@ -42,32 +42,52 @@ from playground.views.meshes import FLOOR_RGB
 
 class HopperWeights(NamedTuple):
     """The goal sliders: speed (+ faster, - slower), height (+ higher, - lower), and the weight of
-    the stay-up guard that keeps the planned torso above `STAY_UP_Z`."""
+    the world's stay-up guard (the hopper's keeps the planned torso above 1.225 m)."""
 
     speed: float = 0.0
     height: float = 0.0
     stay_up: float = 0.0
 
 
-def slider_weights(goal: str) -> HopperWeights:
-    """The sliders for a goal made of maximize / minimize terms on vx and z and the stay-up guard:
-    `maximize:vx` is (1, 0, 0), `minimize:z,w=0.5 ; above:z=1.225,w=100` is (0, -0.5, 100)."""
+def _guard_terms(guard: str, dims: tuple[str, ...]) -> list[Bound]:
+    return [t for t in parse_goal(guard, dims).terms if isinstance(t, Bound)]
+
+
+def _same_bound(a: Bound, b: Bound) -> bool:
+    return a.dim == b.dim and a.sign == b.sign and a.level == b.level
+
+
+def slider_weights(goal: str, dims: tuple[str, ...] = STATE_DIMS, guard: str = STAY_UP) -> HopperWeights:
+    """The sliders for a goal made of maximize / minimize terms on vx and z and the stay-up guard's
+    terms: `maximize:vx` is (1, 0, 0), `minimize:z,w=0.5 ; above:z=1.225,w=100` is (0, -0.5, 100)."""
     w = {"vx": 0.0, "z": 0.0, "stay_up": 0.0}
-    for term in parse_goal(goal, STATE_DIMS).terms:
-        if isinstance(term, Bound) and term.dim == "z" and term.sign > 0 and term.level == STAY_UP_Z:
-            w["stay_up"] += term.weight
+    guards = _guard_terms(guard, dims)
+    for term in parse_goal(goal, dims).terms:
+        if isinstance(term, Bound) and any(_same_bound(term, g) for g in guards):
+            w["stay_up"] = max(w["stay_up"], term.weight)
         elif isinstance(term, Extremize) and term.dim in ("vx", "z"):
             w[term.dim] += -term.sign * term.weight
         else:
             raise DogError(
-                "the hopper's sliders hold maximize/minimize of vx and z and "
-                f"above:z={STAY_UP_Z:g} only, not {term.to_spec()!r}"
+                f"the sliders hold maximize/minimize of vx and z and the stay-up guard ({guard}) only, "
+                f"not {term.to_spec()!r}"
             )
     return HopperWeights(w["vx"], w["z"], w["stay_up"])
 
 
+def presets_for(world) -> dict[str, HopperWeights]:
+    """The sliders of each of the world's scenarios the sliders can show (`evaluate --scene S`'s)."""
+    out = {}
+    for name, sc in world.scenarios().items():
+        try:
+            out[name] = slider_weights(sc.goal, world.scene.state_dims, world.stay_up)
+        except DogError:
+            continue
+    return out
+
+
 HOPPER_PRESETS: dict[str, HopperWeights] = {n: slider_weights(s.goal) for n, s in HOPPER_SCENARIOS.items()}
-"""The sliders of each preset: the scenarios of `evaluate --scene hopper`."""
+"""The sliders of each hopper preset: the scenarios of `evaluate --scene hopper`."""
 PAGE_STEPS = 2
 """DDIM steps per replan in the page, on the hopper's fast planner (`hopper-fast`): at the world's
 5 a replan took ~50 ms in the page, every 2 env steps (16 ms of sim time), so the robot ran at
@@ -79,7 +99,7 @@ DENOISE_LIFT = 1.2
 GHOST_RGB = (235, 235, 255)
 
 
-def hopper_goal_spec(weights: HopperWeights) -> str:
+def hopper_goal_spec(weights: HopperWeights, dims: tuple[str, ...] = STATE_DIMS, guard: str = STAY_UP) -> str:
     """The goal text for the sliders: `maximize:vx ; above:z=1.225,w=100` and so on."""
     terms = []
     for dim, w in (("vx", weights.speed), ("z", weights.height)):
@@ -87,23 +107,26 @@ def hopper_goal_spec(weights: HopperWeights) -> str:
             how = "maximize" if w > 0 else "minimize"
             terms.append(f"{how}:{dim}" + ("" if abs(abs(w) - 1.0) < 1e-9 else f",w={abs(w):g}"))
     if weights.stay_up > 1e-9:
-        terms.append(Bound(dim="z", level=STAY_UP_Z, dims=STATE_DIMS, weight=weights.stay_up).to_spec())
+        terms.extend(replace(g, weight=weights.stay_up).to_spec() for g in _guard_terms(guard, dims))
     return " ; ".join(terms)
 
 
 class HopperView:
-    """What a hopper tab shows and edits."""
+    """What a hopper (or other planar body's) tab shows and edits."""
 
-    label = "DOG Playground: hopper"
+    label = "DOG Playground: hopper, cheetah, walker"
     preview = None
     plot_every = 10
 
     def __init__(self, session) -> None:
         self.session, self.client, self.world = session, session.client, session.world
         self.dims = session.dims
+        self.vx, self.z = self.world.scene.dim_index("vx"), self.world.scene.dim_index("z")
+        self.guard = self.world.stay_up
+        self.presets = presets_for(self.world)
         model = self.world.make_env().unwrapped.model
-        self.poser = HopperPoser(model)  # the body, on the rollout thread
-        self.ghost_poser = HopperPoser(model)  # the plan's ghosts, on the planning worker: its own MjData
+        self.poser = HopperPoser(model, self.vx, self.vx)  # the body, on the rollout thread
+        self.ghost_poser = HopperPoser(model, self.vx, self.vx)  # the plan's ghosts, on the worker: its own MjData
         self.plan_dt = self.world.scene.dt * session.shared.planner.stride
         self._syncing = False
         self._vx: list[float] = []
@@ -132,7 +155,9 @@ class HopperView:
         cam.up, cam.position, cam.look_at = (0.0, 0.0, 1.0), (0.5, -4.0, 1.4), (0.0, 0.0, 0.8)
 
     def sampler_defaults(self) -> SamplerSettings:
-        return replace(self.world.sampler_defaults(), steps=PAGE_STEPS)
+        """PAGE_STEPS on a world with a fast planner measured at it (the hopper's), else the world's."""
+        fast = self.world.scene.fast_checkpoint is not None
+        return replace(self.world.sampler_defaults(), steps=PAGE_STEPS) if fast else self.world.sampler_defaults()
 
     # -- GUI -----------------------------------------------------------------------------------
     def build_goal_controls(self) -> None:
@@ -140,9 +165,9 @@ class HopperView:
         with gui.add_folder("Goal"):
             self.preset = gui.add_dropdown(
                 "Preset",
-                ["(custom)", *HOPPER_PRESETS],
-                initial_value="faster",
-                hint="the sliders of one of the hopper's scenarios",
+                ["(custom)", *self.presets],
+                initial_value="faster" if "faster" in self.presets else "(custom)",
+                hint=f"the sliders of one of the {self.world.scene.name}'s scenarios",
             )
             self.speed_w = gui.add_slider("Speed weight", -1.0, 1.0, 0.05, 1.0, hint="+ faster, - slower")
             self.height_w = gui.add_slider("Height weight", -1.0, 1.0, 0.05, 0.0, hint="+ higher, - lower")
@@ -150,8 +175,8 @@ class HopperView:
                 "Stay-up weight",
                 *Bound.weight_bounds,
                 10.0,
-                HOPPER_PRESETS["faster"].stay_up,
-                hint=f"keeps the planned torso above {STAY_UP_Z:g} m",
+                self.presets["faster"].stay_up if "faster" in self.presets else 0.0,
+                hint=f"the weight of the stay-up guard `{self.guard}`",
             )
             self.spec_text = gui.add_markdown("")
         self.preset.on_update(lambda _: self._apply_preset())
@@ -163,7 +188,7 @@ class HopperView:
         self.hold_vx = self.client.gui.add_checkbox(
             "Executor holds vx",
             self.world.scene.dim_index("vx") in held,
-            hint="hand the executor the hopper's own forward speed, not the plan's (faster's preset)",
+            hint="hand the executor the body's own forward speed, not the plan's",
         )
         self.hold_vx.on_update(lambda _: self.session.configure_agent())
 
@@ -200,12 +225,12 @@ class HopperView:
 
     def _apply_preset(self) -> None:
         name = self.preset.value
-        if name not in HOPPER_PRESETS:
+        if name not in self.presets:
             return
         self._custom_spec = None
         self._syncing = True
         try:  # a preset sets its goal's weights, nothing else: every goal runs with the same sampler
-            self.speed_w.value, self.height_w.value, self.stay_up_w.value = HOPPER_PRESETS[name]
+            self.speed_w.value, self.height_w.value, self.stay_up_w.value = self.presets[name]
         finally:
             self._syncing = False
         self.session.refresh()
@@ -214,7 +239,7 @@ class HopperView:
         if self._syncing:
             return
         self._custom_spec = None
-        match = [k for k, v in HOPPER_PRESETS.items() if np.allclose(v, self.weights())]
+        match = [k for k, v in self.presets.items() if np.allclose(v, self.weights())]
         self.preset.value = match[0] if match else "(custom)"
         self.session.refresh()
 
@@ -223,7 +248,9 @@ class HopperView:
 
     # -- what the session asks -----------------------------------------------------------------
     def goal_spec(self) -> str:
-        return self._custom_spec if self._custom_spec is not None else hopper_goal_spec(self.weights())
+        if self._custom_spec is not None:
+            return self._custom_spec
+        return hopper_goal_spec(self.weights(), self.dims, self.guard)
 
     def goal(self) -> Goal:
         return parse_goal(self.goal_spec(), self.dims)
@@ -232,9 +259,9 @@ class HopperView:
         return []
 
     def agent_overrides(self) -> dict:
-        return {"held_dims": (VX,) if self.hold_vx.value else ()}
+        return {"held_dims": (self.vx,) if self.hold_vx.value else ()}
 
-    def episodes(self, state: np.ndarray | None, obstacles: list) -> HopperEpisodes:
+    def episodes(self, state: np.ndarray | None, obstacles: list):
         return self.world.episodes(1, 0)  # standing, from reset seed 0 (no obstacles on this floor)
 
     @property
@@ -258,7 +285,8 @@ class HopperView:
                 mesh, vertex_colors=np.tile([*BODY_RGB, 255], (len(mesh.vertices), 1))
             )
             body.append(mesh)
-        self.body_handles = [sc.add_mesh_trimesh(f"/hopper/{n}", m) for n, m in zip(self.poser.names, body)]
+        name = self.world.scene.name
+        self.body_handles = [sc.add_mesh_trimesh(f"/{name}/{n}", m) for n, m in zip(self.poser.names, body)]
         self._draw_body()
 
     def _draw_body(self, x: float | None = None, state: np.ndarray | None = None) -> None:
@@ -304,15 +332,15 @@ class HopperView:
         )
         if self.scrubbing:
             self._show_fan(False)
-        mean_vx, mean_z = float(plans[..., VX].mean()), float(plans[..., Z].mean())
+        mean_vx, mean_z = float(plans[..., self.vx].mean()), float(plans[..., self.z].mean())
         return (
             f"plan: {plan.seconds * 1000:.0f} ms, {len(plans)} samples; planned vx {mean_vx:.2f} m/s, z {mean_z:.2f} m"
         )
 
     def _torso_segments(self, plans: np.ndarray, x0: float, y: float = 0.3) -> np.ndarray:
         """[N, H, D] plans -> [N, H - 1, 2, 3] torso paths (x integrated from the planned vx)."""
-        x = integrate_x(np.full(len(plans), x0), plans[..., VX], self.plan_dt)
-        torso = np.stack([x, np.full_like(x, y), plans[..., Z]], axis=-1).astype(np.float32)
+        x = integrate_x(np.full(len(plans), x0), plans[..., self.vx], self.plan_dt)
+        torso = np.stack([x, np.full_like(x, y), plans[..., self.z]], axis=-1).astype(np.float32)
         return np.stack([torso[:, :-1], torso[:, 1:]], axis=2)
 
     def draw_unguided(self, plan: Plan | None, x0: float | None) -> None:
@@ -371,8 +399,8 @@ class HopperView:
 
     def plot(self, t: np.ndarray) -> None:
         state = self.session.state
-        self._vx.append(float(state[VX]))
-        self._z.append(float(state[Z]))
+        self._vx.append(float(state[self.vx]))
+        self._z.append(float(state[self.z]))
         self.vx_z_plot.data = (t, np.array(self._vx), np.array(self._z))
 
     def on_reset(self) -> None:
@@ -383,7 +411,7 @@ class HopperView:
         """A recorded moment: the body where it was and its torso's path up to then."""
         self._draw_body(float(x), state)
         if len(trail) >= 2:
-            torso = np.stack([np.asarray(xs, np.float32), np.zeros(len(xs), np.float32), trail[:, Z]], axis=-1)
+            torso = np.stack([np.asarray(xs, np.float32), np.zeros(len(xs), np.float32), trail[:, self.z]], axis=-1)
             pts = np.stack([torso[:-1], torso[1:]], axis=1).astype(np.float32)
             self._trail = self.client.scene.add_line_segments("/session/trail", pts, (90, 170, 255), thickness=0.02)
 

@@ -17,7 +17,7 @@ from dog_core.worlds.base import DrawSpec, NoSuite, Scenario, Scene, no_such
 from dog_core.worlds.hopper.env import ACTION_DIMS, STATE_DIMS, VX, Z
 from dog_core.worlds.hopper.episodes import HopperEpisodes
 from dog_core.worlds.hopper.metrics import episode_metrics, plot_hopper, summarize
-from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS
+from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS, STAY_UP
 
 ENV_ID = "Hopper-v5"
 HOPPER = Scene(
@@ -61,6 +61,8 @@ class HopperWorld(NoSuite):
 
     obstacle_avoid = ""
     """No obstacles on the hopper's floor, so no avoid term to add."""
+    stay_up = STAY_UP
+    """The guard its speed goals carry (the playground's stay-up slider weighs it)."""
     bench_scenarios = ("faster",)
     """The scenarios `bench` times (the first) and scores (those with a success test)."""
 

@@ -39,6 +39,8 @@ class Body:
     """What the body is, for a language model's sheet."""
     paper_scores: dict[str, tuple[float, float]]
     """The paper's (BC, DOG) normalised returns on D4RL's datasets of the body (its Table 1)."""
+    plan_horizon: int
+    """Env steps a plan looks ahead (at stride 1)."""
 
     @property
     def z(self) -> int:
@@ -81,6 +83,7 @@ HALFCHEETAH = Body(
         "within +-0.5 rad. z is the torso's height relative to where it started."
     ),
     paper_scores={"medium": (42.6, 41.0), "medium-replay": (36.6, 43.9), "medium-expert": (55.2, 98.7)},
+    plan_horizon=16,  # 0.8 s: a HalfCheetah step is 0.05 s, six times the walker's
 )
 """HalfCheetah-v5: 17 dims (z is rootz, the height relative to the start; velocities unclipped);
 never terminates; reward = forward speed - 0.1 |a|^2."""
@@ -102,6 +105,7 @@ WALKER2D = Body(
         "walking keeps the torso above 1.0 m."
     ),
     paper_scores={"medium": (75.3, 80.6), "medium-replay": (26.0, 85.3), "medium-expert": (107.5, 106.3)},
+    plan_horizon=32,  # 0.26 s, the hopper's
 )
 """Walker2d-v5: 17 dims (z the torso's absolute height, velocities clipped to +-10); terminates
 when unhealthy; reward = forward speed + 1 alive - 0.001 |a|^2."""

@@ -20,8 +20,9 @@ from dog_core.worlds.locomotion.episodes import BodyEpisodes
 
 
 def body_scene(body: Body) -> Scene:
-    """The hopper's plan shape (32 env steps at stride 1, x0-predicting on 100 steps, the executor
-    inverse dynamics over 4 steps), trained on the body's medium-expert data by default."""
+    """The hopper's recipe (stride 1, x0-predicting on 100 steps, the executor inverse dynamics over
+    4 steps) at the body's horizon, trained half as long (each level has its own model, and six
+    must fit here), on the body's medium-expert data by default."""
     return Scene(
         name=body.name,
         family="locomotion",
@@ -31,13 +32,13 @@ def body_scene(body: Body) -> Scene:
         max_episode_steps=1000,
         default_dataset_id=f"dog/{body.name}-medium-expert-v0",
         dt=body.dt,
-        plan_horizon=32,
+        plan_horizon=body.plan_horizon,
         plan_stride=1,
         executor_max_delta=4,
         kinematic_positions=("z", "pitch", *body.action_dims),
         predict="x0",
         diffusion_steps=100,
-        train_steps=(16_000, 10_000),
+        train_steps=(8_000, 6_000),
     )
 
 
@@ -66,6 +67,8 @@ class LocomotionWorld(NoSuite):
         from dog_core.worlds.hopper.rewards import RewardTable
 
         self.body = body
+        self.stay_up = body.stay_up
+        """The guard its speed goals carry (the playground's stay-up slider weighs it)."""
         self.scene = body_scene(body)
         self.draw = DrawSpec(floor_dims=None, view="hopper")
         goal = Scenario(
