@@ -41,6 +41,8 @@ class Body:
     """The paper's (BC, DOG) normalised returns on D4RL's datasets of the body (its Table 1)."""
     plan_horizon: int
     """Env steps a plan looks ahead (at stride 1)."""
+    guide_scale: float
+    """The world's guidance scale (the flat step), for every goal and level."""
 
     @property
     def z(self) -> int:
@@ -84,6 +86,10 @@ HALFCHEETAH = Body(
     ),
     paper_scores={"medium": (42.6, 41.0), "medium-replay": (36.6, 43.9), "medium-expert": (55.2, 98.7)},
     plan_horizon=16,  # 0.8 s: a HalfCheetah step is 0.05 s, six times the walker's
+    # the hopper's 0.1 left maximize:vx at the unguided speed (1.45 against 1.54 m/s); with the
+    # guard, 0.2 / 0.3 / 0.5 ran at 3.45 / 3.79 / 3.00 m/s, 0 / 1 / 3 of 8 flipping (medium-expert
+    # model, reset seeds 0-7; docs/locomotion.md)
+    guide_scale=0.3,
 )
 """HalfCheetah-v5: 17 dims (z is rootz, the height relative to the start; velocities unclipped);
 never terminates; reward = forward speed - 0.1 |a|^2."""
@@ -106,6 +112,7 @@ WALKER2D = Body(
     ),
     paper_scores={"medium": (75.3, 80.6), "medium-replay": (26.0, 85.3), "medium-expert": (107.5, 106.3)},
     plan_horizon=32,  # 0.26 s, the hopper's
+    guide_scale=0.1,  # the hopper's
 )
 """Walker2d-v5: 17 dims (z the torso's absolute height, velocities clipped to +-10); terminates
 when unhealthy; reward = forward speed + 1 alive - 0.001 |a|^2."""

@@ -71,17 +71,15 @@ class LocomotionWorld(NoSuite):
         """The guard its speed goals carry (the playground's stay-up slider weighs it)."""
         self.scene = body_scene(body)
         self.draw = DrawSpec(floor_dims=None, view="hopper")
-        goal = Scenario(
-            "rewards", f"maximize:vx ; {body.stay_up}", scale=0.1, description="towards speed, kept upright"
-        )
+        goal = Scenario("rewards", f"maximize:vx ; {body.stay_up}", description="towards speed, kept upright")
         self.reward_table = RewardTable(body.data, goal, body.paper_scores, body.z)
 
     def make_env(self, **kwargs) -> gym.Env:
         return gym.make(self.body.env_id, **kwargs)
 
     def sampler_defaults(self) -> SamplerSettings:
-        """The hopper's: 8 plans, 5 DDIM steps, the flat guidance step at 0.1."""
-        return SamplerSettings(samples=8, method="ddim", steps=5, scale=0.1)
+        """The hopper's (8 plans, 5 DDIM steps, the flat guidance step) at the body's scale."""
+        return SamplerSettings(samples=8, method="ddim", steps=5, scale=self.body.guide_scale)
 
     def agent_defaults(self) -> AgentConfig:
         """The hopper's: replan every 2 steps, cold, the waypoint 3 plan steps ahead."""
