@@ -57,12 +57,12 @@ def test_direct_step_gives_the_envs_floats(name):
 
 @pytest.mark.parametrize("name", BODY_NAMES)
 def test_shipped_behaviour_policies_run_as_their_files_say(name):
-    """The expert beats the medium policy, which sits near a third of the expert, and one expert
-    episode from an evaluation seed scores within the recorded spread of its evaluation."""
+    """The expert beats the medium policy, and one expert episode from a new reset seed scores
+    within the recorded spread of its evaluation."""
     world = get_world(name)
     behaviour = load_behaviour(world.policy_dir(), scene=name)
     expert, medium = behaviour.expert_meta["evaluation"], behaviour.medium_meta["evaluation"]
-    assert expert["return_mean"] > 2 * medium["return_mean"] > 0
+    assert expert["return_mean"] > medium["return_mean"] + 4 * (expert["return_std"] + medium["return_std"])
     runner = EpisodeRunner(BODIES[name].env_id, 1000)
     w, b = behaviour.expert.affine()
     episode = runner.run(w, b, seed=12345)

@@ -137,3 +137,25 @@ def test_other_planar_bodies_get_their_scenarios_as_presets_and_their_guard(name
     spec = hopper_goal_spec(HopperWeights(0.5, 0.0, 30.0), dims, world.stay_up)
     assert spec.count(",w=30") == world.stay_up.count(";") + 1
     assert slider_weights(spec, dims, world.stay_up) == (0.5, 0.0, 30.0)
+
+
+def test_the_cheetah_page_plans_and_runs(tmp_path):
+    """`launch.py --scene halfcheetah` serves the cheetah through the same view: its body from its
+    geoms, ghost poses of the chosen plan, Run in MuJoCo and a recorded rollout."""
+    playground = Playground(PlaygroundConfig(port=free_port(), scene="halfcheetah", rollouts_dir=str(tmp_path)))
+    client = ViserTestClient(playground.server.get_port())
+    try:
+        assert client.wait(lambda: len(playground.sessions) == 1, 60)
+        (session,) = playground.sessions.values()
+        assert session.worker.wait_idle(120) and session.view.preset.value == "faster"
+        assert client.wait(lambda: len(client.line_segments("/session/ghosts")) >= 1, 30), "no ghost poses drawn"
+        assert client.position("/halfcheetah/torso") is not None and client.position("/halfcheetah/head") is not None
+        client.press("Run")
+        assert client.wait(lambda: session.running or session.env_step > 0, 30), "Run did not start"
+        assert client.wait(lambda: session.env_step >= 12 or not session.running, 120)
+        client.press("Pause")
+        assert client.wait(lambda: not session.running and session.recording.last_rollout_path is not None, 30)
+        assert session.view.x > 0.1 and session.recording.last_rollout_path.stat().st_size > 0
+    finally:
+        client.close()
+        playground.stop()

@@ -62,6 +62,9 @@ class Scene:
     """Whether an episode ends once its goal's terminal terms hold (`evaluate --go-on` runs it on);
     False where the world's protocol fixes the episode's length (the door's goals are states to
     reach and hold)."""
+    checkpoint: str | None = None
+    """The shipped default checkpoint (under assets/checkpoints) where it is not named after the
+    scene (a locomotion body's is its medium-expert level's)."""
     fast_checkpoint: str | None = None
     """A shipped checkpoint (under assets/checkpoints) with a planner made for interactive replanning,
     which the playground loads instead of the default; None: the playground uses the default too."""
@@ -73,7 +76,7 @@ class Scene:
     @property
     def checkpoint_dir(self) -> Path:
         """Where the shipped default model for this scene lives."""
-        return ASSETS / "checkpoints" / self.name
+        return ASSETS / "checkpoints" / (self.checkpoint or self.name)
 
     @property
     def playground_checkpoint_dir(self) -> Path:

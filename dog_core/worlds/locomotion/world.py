@@ -39,6 +39,7 @@ def body_scene(body: Body) -> Scene:
         predict="x0",
         diffusion_steps=100,
         train_steps=(8_000, 6_000),
+        checkpoint=f"{body.name}-medium-expert",
     )
 
 
