@@ -83,6 +83,19 @@ def test_bench_tiny_reports_every_configuration(tmp_path, capsys):
     assert {(r["samples"], r["horizon"]) for r in report["scaling"]["rows"]} >= {(16, 64), (256, 64), (64, 128)}
     assert report["recording"]["on"]["p50_ms"] > 0 and report["recording"]["off"]["ms_per_env_step"] > 0
     assert "| reference |" in capsys.readouterr().out
+    assert report["full_chain"] is None  # the smoke run leaves the literal chain out: timed below
+
+
+def test_full_chain_times_every_step_of_the_schedule():
+    """`bench`'s full-chain row: one cold replan over the whole training schedule (the hopper's
+    100 steps here; the maze's 1000 take the full bench's time)."""
+    from dog_core.evaluation.bench import default_configs, full_chain_ms
+    from dog_core.worlds.registry import get_world
+
+    world = get_world("hopper")
+    planner = DiffusionPlanner.load(world.scene.checkpoint_dir)
+    out = full_chain_ms(world, planner, default_configs(2)[0], samples=2)
+    assert out["steps"] == planner.diffusion.n_steps == 100 and out["ms"] > 0
 
 
 def test_shift_plans_extends_each_named_position_velocity_pair():

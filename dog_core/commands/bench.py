@@ -28,7 +28,14 @@ class Bench(SceneFlags, DeviceFlags):
 
 
 TINY = dict(
-    episodes=2, reference_episodes=2, samples=4, replans=2, reference_replans=2, scaling_repeats=1, max_steps=24
+    episodes=2,
+    reference_episodes=2,
+    samples=4,
+    replans=2,
+    reference_replans=2,
+    scaling_repeats=1,
+    max_steps=24,
+    full_chain=False,  # the literal 1000-step chain took most of the smoke run's time
 )
 
 
