@@ -93,10 +93,10 @@ def expert_bias_probe(episodes: int = 3, steps: int = 1000) -> None:
     could use)? The linear expert seeing vx + a and one other dim + b: its speed, height, falls."""
     import gymnasium as gym
 
-    from dog_core.worlds.hopper.ars import LinearPolicy
-    from dog_core.worlds.hopper.datasets import DEFAULT_POLICY_DIR
-    from dog_core.worlds.hopper.env import VX as VX_INDEX
-    from dog_core.worlds.hopper.env import hopper_step
+    from dog_core.worlds.locomotion.ars import LinearPolicy
+    from dog_core.worlds.locomotion.datasets import DEFAULT_POLICY_DIR
+    from dog_core.worlds.locomotion.env import VX as VX_INDEX
+    from dog_core.worlds.locomotion.env import hopper_step
 
     policy, _ = LinearPolicy.load(DEFAULT_POLICY_DIR / "expert")
     w, b = policy.affine()

@@ -47,9 +47,12 @@ def _tri_state_flags(argv: list[str], commands: dict) -> list[str]:
 def _description() -> str:
     from dog_core.worlds.registry import worlds
 
-    families = {w.scene.family: w for w in worlds().values()}
+    families: dict[str, list[str]] = {}
+    for w in worlds().values():
+        names = families.setdefault(w.scene.family, [])
+        names.extend(n for n in w.scenarios() if n not in names)
     scenes = ", ".join(worlds())
-    scenarios = "; ".join(f"{f}: {', '.join(w.scenarios())}" for f, w in families.items())
+    scenarios = "; ".join(f"{f}: {', '.join(names)}" for f, names in families.items())
     return f"{__doc__.splitlines()[0]}\n\nscenes: {scenes}\nscenarios ({scenarios})"
 
 

@@ -13,8 +13,8 @@ import pytest
 from dog_core.cli import main
 from dog_core.data.loader import load_offline_dataset
 from dog_core.errors import DogError
-from dog_core.worlds.hopper.ars import ARSConfig, LinearPolicy, train
-from dog_core.worlds.hopper.datasets import (
+from dog_core.worlds.locomotion.ars import ARSConfig, LinearPolicy, train
+from dog_core.worlds.locomotion.datasets import (
     DEFAULT_POLICY_DIR,
     GAIT_SEGMENT,
     LEVELS,
@@ -25,8 +25,8 @@ from dog_core.worlds.hopper.datasets import (
     speed_bias,
     write_episodes,
 )
-from dog_core.worlds.hopper.env import VX
-from dog_core.worlds.hopper.rollouts import EpisodeRunner
+from dog_core.worlds.locomotion.env import VX
+from dog_core.worlds.locomotion.rollouts import EpisodeRunner
 from dog_core.worlds.registry import get_scene
 
 TINY_ITERATIONS = 20
@@ -52,7 +52,7 @@ def tiny(tmp_path_factory):
 
 def test_scene_names_its_dims():
     scene = get_scene("hopper")
-    assert scene.state_dim == 11 and scene.family == "hopper"
+    assert scene.state_dim == 11 and scene.family == "locomotion"
     assert scene.dim_index("z") == 0 and scene.dim_index("vx") == 5
     assert len(scene.action_dims) == 3
 

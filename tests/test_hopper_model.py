@@ -22,13 +22,13 @@ from dog_core.planning.agent import Agent, AgentConfig
 from dog_core.planning.guided import SamplerSettings, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.worlds.base import Scenario
-from dog_core.worlds.hopper.ars import LinearPolicy
-from dog_core.worlds.hopper.datasets import DEFAULT_POLICY_DIR
-from dog_core.worlds.hopper.episodes import HopperEpisodes
-from dog_core.worlds.hopper.metrics import D4RL_HOPPER_EXPERT, D4RL_HOPPER_RANDOM, normalized_return
-from dog_core.worlds.hopper.rewards import LEVEL_CHECKPOINTS, REWARD_GOAL, run_policy
-from dog_core.worlds.hopper.rollouts import EpisodeRunner
-from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS
+from dog_core.worlds.locomotion.ars import LinearPolicy
+from dog_core.worlds.locomotion.datasets import DEFAULT_POLICY_DIR
+from dog_core.worlds.locomotion.episodes import HopperEpisodes
+from dog_core.worlds.locomotion.metrics import D4RL_HOPPER_EXPERT, D4RL_HOPPER_RANDOM, normalized_return
+from dog_core.worlds.locomotion.rewards import LEVEL_CHECKPOINTS, REWARD_GOAL, run_policy
+from dog_core.worlds.locomotion.rollouts import EpisodeRunner
+from dog_core.worlds.locomotion.scenarios import HOPPER_SCENARIOS
 from dog_core.worlds.registry import ASSETS, get_world
 
 WORLD = get_world("hopper")

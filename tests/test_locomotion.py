@@ -10,9 +10,9 @@ import pytest
 
 from dog_core.cli import main
 from dog_core.data.loader import load_offline_dataset
-from dog_core.worlds.hopper.datasets import load_behaviour, write_episodes
-from dog_core.worlds.hopper.rollouts import EpisodeRunner
 from dog_core.worlds.locomotion.bodies import BODIES
+from dog_core.worlds.locomotion.datasets import load_behaviour, write_episodes
+from dog_core.worlds.locomotion.rollouts import EpisodeRunner
 from dog_core.worlds.registry import get_world
 
 BODY_NAMES = tuple(BODIES)
@@ -74,8 +74,8 @@ def test_walker_levels_written_with_medium_replay_replayed(minari_root, tmp_path
     """A tiny ARS run's policies, recorded by `generate --scene walker2d --policy DIR`: all four
     levels, medium-replay the training run replayed from its seed up to the saved medium weights
     (no warning), the datasets carrying D4RL's Walker2d reference returns."""
-    from dog_core.worlds.hopper.ars import ARSConfig
-    from dog_core.worlds.hopper.datasets import train_behaviour
+    from dog_core.worlds.locomotion.ars import ARSConfig
+    from dog_core.worlds.locomotion.datasets import train_behaviour
 
     policy = tmp_path / "policy"
     tiny = ARSConfig(

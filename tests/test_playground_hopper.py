@@ -9,7 +9,7 @@ import pytest
 from viser_client import CONTROL_TYPES, ViserTestClient, free_port
 
 from dog_core.errors import DogError
-from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS
+from dog_core.worlds.locomotion.scenarios import HOPPER_SCENARIOS
 from playground.app import Playground, PlaygroundConfig
 from playground.views.hopper import HOPPER_PRESETS, HopperWeights, hopper_goal_spec, slider_weights
 
@@ -44,7 +44,7 @@ def test_presets_are_the_evaluated_scenarios():
             slider_weights(spec)
 
 
-from dog_core.worlds.hopper.env import VX as SCENE_VX  # noqa: E402
+from dog_core.worlds.locomotion.env import VX as SCENE_VX  # noqa: E402
 
 
 def test_presets_replan_and_run_hops_forward(app, tmp_path):

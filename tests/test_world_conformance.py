@@ -25,12 +25,11 @@ from dog_core.worlds.registry import FAMILIES, worlds
 
 TINY_DATA = {
     "maze": {"steps": 3000},
-    "hopper": {"steps": 3000, "level": "medium", "workers": 1},
-    "door": {"steps": 1000, "workers": 1},
     "locomotion": {"steps": 3000, "level": "medium", "workers": 1},
+    "door": {"steps": 1000, "workers": 1},
 }
-"""The smallest dataset each family's generator makes in a second or two (the hopper and the
-locomotion bodies record their shipped medium policies)."""
+"""The smallest dataset each family's generator makes in a second or two (the locomotion family's
+first world, the hopper, records its shipped medium policy)."""
 
 
 def one_world_per_family() -> list[World]:

@@ -27,8 +27,11 @@ from dog_core.worlds.registry import get_world, worlds
 
 
 def _scenario_help() -> str:
-    families = {w.scene.family: w for w in worlds().values()}
-    return "a scenario name or all; " + "; ".join(f"{f}: {', '.join(w.scenarios())}" for f, w in families.items())
+    families: dict[str, list[str]] = {}
+    for w in worlds().values():
+        names = families.setdefault(w.scene.family, [])
+        names.extend(n for n in w.scenarios() if n not in names)
+    return "a scenario name or all; " + "; ".join(f"{f}: {', '.join(names)}" for f, names in families.items())
 
 
 @dataclass

@@ -12,7 +12,7 @@ from functools import cache
 from dog_core.errors import DogError
 from dog_core.worlds.base import ASSETS, Scene, World
 
-FAMILIES = ("maze", "hopper", "door", "locomotion")
+FAMILIES = ("maze", "locomotion", "door")
 """The world folders, in the order their scenes are listed."""
 DEFAULT_SCENE = "maze2d-open"
 

@@ -24,9 +24,9 @@ from dog_core.goals import Goal, parse_goal
 from dog_core.goals.terms import Bound, Extremize
 from dog_core.planning.guided import Plan, SamplerSettings
 from dog_core.recording import energy_colors
-from dog_core.worlds.hopper.env import STATE_DIMS
-from dog_core.worlds.hopper.pose import HopperPoser, integrate_x
-from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS, STAY_UP
+from dog_core.worlds.locomotion.env import STATE_DIMS
+from dog_core.worlds.locomotion.pose import HopperPoser, integrate_x
+from dog_core.worlds.locomotion.scenarios import HOPPER_SCENARIOS, STAY_UP
 from playground.plan_fan import (
     FAN_STYLE,
     best_plans,

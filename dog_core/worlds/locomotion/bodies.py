@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dog_core.worlds.hopper.ars import ARSConfig
-from dog_core.worlds.hopper.datasets import DataBody
+from dog_core.worlds.locomotion.ars import ARSConfig
+from dog_core.worlds.locomotion.datasets import DataBody
 
 LEVELS = ("medium", "medium-replay", "expert", "medium-expert")
 """D4RL's locomotion levels (the hopper adds `speeds` and `gaits` of its own)."""

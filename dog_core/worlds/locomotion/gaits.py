@@ -22,10 +22,10 @@ import numpy as np
 from tqdm import tqdm
 
 from dog_core.errors import DogError
-from dog_core.worlds.hopper.ars import ARSConfig, LinearPolicy, Task, train
-from dog_core.worlds.hopper.datasets import speed_bias
-from dog_core.worlds.hopper.env import VX, Z
-from dog_core.worlds.hopper.rollouts import Episode, RolloutPool
+from dog_core.worlds.locomotion.ars import ARSConfig, LinearPolicy, Task, train
+from dog_core.worlds.locomotion.datasets import speed_bias
+from dog_core.worlds.locomotion.env import VX, Z
+from dog_core.worlds.locomotion.rollouts import Episode, RolloutPool
 
 HEIGHT_REF = 1.25
 """m: the torso height the height score counts from (about Hopper's standing height)."""
@@ -120,7 +120,7 @@ def train_tall_gait(expert: LinearPolicy, config: TallGaitConfig, out_stem: str 
         gaits = {name: measure_gait(p, pool) for name, p in (("expert", expert), ("tall", tall))}
     record = {
         "role": "tall",
-        "algorithm": "ARS V2-t fine-tuning of the expert (dog_core/worlds/hopper/gaits.py)",
+        "algorithm": "ARS V2-t fine-tuning of the expert (dog_core/worlds/locomotion/gaits.py)",
         "config": asdict(config),
         "speed_targets": dict(zip(map(str, CALIBRATION_BIASES), targets.tolist(), strict=True)),
         "gaits": gaits,

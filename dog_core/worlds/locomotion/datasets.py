@@ -1,7 +1,8 @@
-"""The hopper scene's offline datasets, made the way D4RL made its Hopper ones, from a policy trained here.
+"""A locomotion body's offline datasets, made the way D4RL made its ones, from a policy trained here.
 
 D4RL trained one behaviour policy and recorded four datasets from it; the official ones cannot be
-downloaded here, so this module does the same with ARS (`dog_core.worlds.hopper.ars`) on Hopper-v5:
+downloaded here, so this module does the same with ARS (`ars.py`) on a body (`DataBody`; the
+hopper's levels below, HalfCheetah's and Walker2d's the first four):
 
 - `expert`: episodes of the best evaluated ARS snapshot.
 - `medium`: episodes of the snapshot (evaluated every 10 updates, before the expert's) whose return
@@ -13,24 +14,19 @@ downloaded here, so this module does the same with ARS (`dog_core.worlds.hopper.
   and also works from the shipped policy files; the replay checks it ends at the saved medium
   weights bit for bit and says so if not (another platform's floating point may diverge).
 - `medium-expert`: the union of `medium` and `expert`.
-- `speeds` (not one of D4RL's): the expert told a biased forward-speed reading, the policy seeing
-  vx + delta(t) with delta ramping linearly between values drawn from U[0, 1] m/s every 200 steps
-  (from 0 at the start). A higher reading makes the expert slow down, and it keeps its footing:
-  delta 0.25 / 0.5 / 1.0 run at 1.63 / 1.23 / 0.60 m/s against 2.24, every episode standing
-  1000 steps (measured; a negative delta, to run faster, falls). It is the one dataset whose
-  behaviour both stands and varies in speed, so guidance has speeds to choose from: the
-  hopper's scenarios are trained on it. The medium half of `medium-expert` falls after ~320
-  steps, and a model of it falls with it; a model of `expert` alone stands but has one gait, and
-  guidance towards another felled it in every episode (docs/hopper.md).
+- `speeds` (not one of D4RL's): the expert told a biased forward-speed reading, vx + delta(t),
+  delta ramping between draws from U[0, 1] m/s every 200 steps (from 0 at the start). A higher
+  reading slows the expert and it keeps its footing (delta 0.25 / 0.5 / 1.0: 1.63 / 1.23 / 0.60
+  m/s against 2.24, measured), so guidance has speeds to choose from; the hopper's scenarios are
+  trained on it (the D4RL levels' medium half falls, their expert has one gait: docs/hopper.md).
 - `gaits` (not one of D4RL's): `speeds` with a second gait, the expert fine-tuned to run taller at
-  the same speeds (`dog_core.worlds.hopper.gaits`); each episode switches between the two policies
+  the same speeds (`dog_core.worlds.locomotion.gaits`); each episode switches between the two policies
   every 250 steps, so height varies apart from speed. The hopper's scenarios are trained on it.
 
-Episodes start from `env.reset(seed=...)` with seeds from `--seed`, end when Hopper falls (a
-termination) or after 1000 steps (a truncation); the last episode of `medium` and `expert` is
-cut so each holds exactly `--steps` steps. Rewards and terminations are the env's, so the
-datasets are usable for offline RL too. The behaviour policy files (safetensors + JSON) live in
-`assets/policies/hopper/`; `training.json` beside them records the whole ARS run.
+Episodes start from `env.reset(seed=...)` with seeds from `--seed`, end when the env ends them or
+after 1000 steps; the last episode of `medium` and `expert` is cut to exactly `--steps` steps.
+Rewards and terminations are the env's (usable for offline RL). The policy files (safetensors +
+JSON, and `training.json`, the whole ARS run) live in `assets/policies/<body>/`.
 """
 
 from __future__ import annotations
@@ -46,9 +42,9 @@ from tqdm import tqdm
 
 from dog_core.errors import DogError
 from dog_core.worlds.base import ASSETS
-from dog_core.worlds.hopper.ars import ARSConfig, LinearPolicy, config_dict, config_from_dict, evaluate, train
-from dog_core.worlds.hopper.env import VX
-from dog_core.worlds.hopper.rollouts import Episode, RolloutPool
+from dog_core.worlds.locomotion.ars import ARSConfig, LinearPolicy, config_dict, config_from_dict, evaluate, train
+from dog_core.worlds.locomotion.env import VX
+from dog_core.worlds.locomotion.rollouts import Episode, RolloutPool
 
 ENV_ID = "Hopper-v5"
 LEVELS = ("medium", "medium-replay", "expert", "medium-expert", "speeds", "gaits")
@@ -60,7 +56,6 @@ SPEEDS_SEGMENT = 200
 """Env steps over which the bias ramps from one drawn value to the next."""
 GAIT_SEGMENT = 250
 """Env steps between the `gaits` level's draws of which policy runs (expert or tall, evenly)."""
-"""Hopper-v5's observation index of the torso's forward velocity."""
 # D4RL's reference returns for Hopper (random, expert), so normalised scores compare with D4RL's
 D4RL_REF_MIN_SCORE = -20.272305
 D4RL_REF_MAX_SCORE = 3234.3
@@ -103,7 +98,6 @@ def level_of(dataset_id: str, body: DataBody = HOPPER_DATA) -> str | None:
     return next((lv for lv in body.levels if dataset_id == dataset_id_for(lv, body=body)), None)
 
 
-# --------------------------------------------------------------------------------------------------
 # The behaviour policies
 
 
@@ -220,7 +214,6 @@ def load_behaviour(directory: str | Path, scene: str = "hopper") -> Behaviour:
     return Behaviour(expert, medium, expert_meta, medium_meta, training, tall, tall_meta)
 
 
-# --------------------------------------------------------------------------------------------------
 # Recording
 
 
@@ -319,7 +312,6 @@ def replay_training(behaviour: Behaviour, workers: int, progress: bool = True) -
     return result.log, same
 
 
-# --------------------------------------------------------------------------------------------------
 # Writing
 
 
@@ -353,7 +345,7 @@ def write_episodes(
         env=body.env_id,
         eval_env=body.env_id,
         algorithm_name=algorithm_name,
-        code_permalink="dog_core/worlds/hopper/datasets.py",
+        code_permalink="dog_core/worlds/locomotion/datasets.py",
         description=description,
         ref_min_score=body.ref_min_score,
         ref_max_score=body.ref_max_score,

@@ -7,8 +7,8 @@ import mujoco
 import numpy as np
 
 from dog_core.recording import energy_colors
-from dog_core.worlds.hopper.env import VX, Z
-from dog_core.worlds.hopper.pose import HopperPoser, integrate_x
+from dog_core.worlds.locomotion.env import VX, Z
+from dog_core.worlds.locomotion.pose import HopperPoser, integrate_x
 
 FLOOR = ((29.0, 0.0, -0.01), (31.0, 1.0, 0.01))
 """Centre and half size of the recorded floor: 60 m of track from x = -2."""

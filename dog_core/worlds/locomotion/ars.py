@@ -29,7 +29,7 @@ import numpy as np
 from tqdm import tqdm
 
 from dog_core.errors import DogError
-from dog_core.worlds.hopper.rollouts import Episode, EpisodeRunner, RolloutPool  # noqa: F401 (Episode: annotations)
+from dog_core.worlds.locomotion.rollouts import Episode, EpisodeRunner, RolloutPool  # noqa: F401 (Episode: annotations)
 
 POLICY_FORMAT = "dog-linear-policy-v1"
 

@@ -14,8 +14,8 @@ from dog_core.errors import DogError
 from dog_core.planning.agent import AgentConfig, Rollout
 from dog_core.planning.guided import SamplerSettings
 from dog_core.worlds.base import ASSETS, Scenario
-from dog_core.worlds.hopper.datasets import HOPPER_DATA, DataBody, dataset_id_for
-from dog_core.worlds.hopper.metrics import episode_metrics, normalized_return, summarize
+from dog_core.worlds.locomotion.datasets import HOPPER_DATA, DataBody, dataset_id_for
+from dog_core.worlds.locomotion.metrics import episode_metrics, normalized_return, summarize
 
 LEVELS = ("medium", "medium-replay", "medium-expert")
 LEVEL_CHECKPOINTS = {level: f"hopper-{level}" for level in LEVELS}
@@ -156,6 +156,6 @@ class RewardTable:
 
 
 def hopper_reward_table() -> RewardTable:
-    from dog_core.worlds.hopper.env import Z
+    from dog_core.worlds.locomotion.env import Z
 
     return RewardTable(HOPPER_DATA, REWARD_GOAL, PAPER_SCORES, Z)

@@ -7,7 +7,7 @@ once beside the world's own constants (the fall line, the stay-up guard).
 from __future__ import annotations
 
 from dog_core.worlds.base import DimInfo, LanguageSheet
-from dog_core.worlds.hopper.scenarios import STAY_UP_Z
+from dog_core.worlds.locomotion.scenarios import STAY_UP_Z
 
 GUARD = f"above:z={STAY_UP_Z:g},w=100"
 

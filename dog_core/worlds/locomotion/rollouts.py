@@ -15,13 +15,13 @@ import gymnasium as gym
 import numpy as np
 
 from dog_core.errors import DogError
-from dog_core.worlds.hopper.env import hopper_step, is_default_hopper_v5
-from dog_core.worlds.locomotion.env import (
+from dog_core.worlds.locomotion.body_env import (
     halfcheetah_step,
     is_default_halfcheetah_v5,
     is_default_walker2d_v5,
     walker2d_step,
 )
+from dog_core.worlds.locomotion.env import hopper_step, is_default_hopper_v5
 
 
 def direct_step(u) -> Callable | None:

@@ -14,15 +14,15 @@ from dog_core.goals import parse_goal
 from dog_core.planning.agent import AgentConfig, Rollout
 from dog_core.planning.guided import SamplerSettings
 from dog_core.worlds.base import DrawSpec, NoSuite, Scenario, Scene, no_such
-from dog_core.worlds.hopper.env import ACTION_DIMS, STATE_DIMS, VX, Z
-from dog_core.worlds.hopper.episodes import HopperEpisodes
-from dog_core.worlds.hopper.metrics import episode_metrics, plot_hopper, summarize
-from dog_core.worlds.hopper.scenarios import HOPPER_SCENARIOS, STAY_UP
+from dog_core.worlds.locomotion.env import ACTION_DIMS, STATE_DIMS, VX, Z
+from dog_core.worlds.locomotion.episodes import HopperEpisodes
+from dog_core.worlds.locomotion.metrics import episode_metrics, plot_hopper, summarize
+from dog_core.worlds.locomotion.scenarios import HOPPER_SCENARIOS, STAY_UP
 
 ENV_ID = "Hopper-v5"
 HOPPER = Scene(
     name="hopper",
-    family="hopper",
+    family="locomotion",
     env_id=ENV_ID,
     state_dims=STATE_DIMS,
     action_dims=ACTION_DIMS,
@@ -53,7 +53,7 @@ class HopperWorld(NoSuite):
     seed 1000 s + e) and ends when it falls (the env's own health test) or after max_steps."""
 
     def __init__(self) -> None:
-        from dog_core.worlds.hopper.rewards import hopper_reward_table
+        from dog_core.worlds.locomotion.rewards import hopper_reward_table
 
         self.scene = HOPPER
         self.draw = DrawSpec(floor_dims=None, view="hopper")
@@ -125,13 +125,13 @@ class HopperWorld(NoSuite):
         self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=(), blueprint=True
     ):
         from dog_core.recording import scene_recorder
-        from dog_core.worlds.hopper.recording import HopperRecordingView
+        from dog_core.worlds.locomotion.recording import HopperRecordingView
 
         view = HopperRecordingView(self.make_env().unwrapped.model, self.scene.dt)
         return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles, blueprint)
 
     def language(self):
-        from dog_core.worlds.hopper.language import hopper_sheet
+        from dog_core.worlds.locomotion.language import hopper_sheet
 
         return hopper_sheet()
 
@@ -139,7 +139,7 @@ class HopperWorld(NoSuite):
         return None
 
     def generate_command(self, dataset_id: str) -> str | None:
-        from dog_core.worlds.hopper.datasets import level_of
+        from dog_core.worlds.locomotion.datasets import level_of
 
         level = level_of(dataset_id)
         return None if level is None else f"python -m dog_core generate --scene hopper --level {level}"
@@ -147,16 +147,16 @@ class HopperWorld(NoSuite):
     def generate(self, config, progress: bool) -> None:
         """Train (--policy-out) or load (--policy) the ARS behaviour policy, then record the levels."""
         from dog_core.data.minari_writer import check_dataset_id_free
-        from dog_core.worlds.hopper.ars import ARSConfig
-        from dog_core.worlds.hopper.datasets import (
+        from dog_core.worlds.locomotion.ars import ARSConfig
+        from dog_core.worlds.locomotion.datasets import (
             DEFAULT_POLICY_DIR,
             GenerateLevelsConfig,
             load_behaviour,
             parse_levels,
             train_behaviour,
         )
-        from dog_core.worlds.hopper.datasets import generate as generate_levels
-        from dog_core.worlds.hopper.gaits import TallGaitConfig, train_tall_gait
+        from dog_core.worlds.locomotion.datasets import generate as generate_levels
+        from dog_core.worlds.locomotion.gaits import TallGaitConfig, train_tall_gait
 
         if config.episode_steps is not None:
             raise no_such(self.scene.name, "--episode-steps", "an episode ends when it falls or after 1000 steps")

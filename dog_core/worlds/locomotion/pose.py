@@ -11,7 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from dog_core.worlds.hopper.env import POSE_DIMS, VX
+from dog_core.worlds.locomotion.env import POSE_DIMS, VX
 
 
 def integrate_x(x0: float | np.ndarray, vx: np.ndarray, dt: float) -> np.ndarray:
