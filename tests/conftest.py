@@ -1,6 +1,17 @@
-"""Shared fixtures: every test writes Minari datasets into its own temporary root."""
+"""Shared fixtures: every test writes Minari datasets into its own temporary root.
+
+The suite runs on pytest-xdist workers (`-n auto`, one file per worker): each worker, and each
+process it starts, gets one torch/OpenMP thread, so that workers share the cores rather than
+oversubscribe them (two multi-threaded torch processes on two cores run several times slower).
+"""
 
 from __future__ import annotations
+
+import os
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    os.environ["OMP_NUM_THREADS"] = "1"  # before torch is imported; subprocesses inherit it
+    os.environ["MKL_NUM_THREADS"] = "1"
 
 import pytest
 

@@ -32,7 +32,6 @@ CENTRE = np.array([3.0, 3.0])
 
 @pytest.fixture(scope="module", params=["default", "fast"])
 def planner(request) -> DiffusionPlanner:
-    torch.set_num_threads(2)
     return DiffusionPlanner.load(
         SCENE.checkpoint_dir if request.param == "default" else SCENE.playground_checkpoint_dir
     )
@@ -88,7 +87,7 @@ def test_avoid_keeps_plans_out_of_a_region_in_their_way(planner):
 )
 def test_every_guidance_option_steers(planner, variant):
     goal = parse_goal("direction:dx=1,dy=-1", planner.state_dims)
-    settings = SamplerSettings(**{**FAST.__dict__, **variant, "samples": 32})
+    settings = SamplerSettings(**{**FAST.__dict__, **variant, "samples": 16})  # margins ~2.7-3.4 m at 16 and 32
     guided = sample_plans(planner, goal, CENTRE, settings, seed=3)
     unguided = sample_plans(planner, goal, CENTRE, SamplerSettings(**{**settings.__dict__, "scale": 0.0}), seed=3)
     progress = lambda p: (ends(p) - CENTRE) @ np.array([1, -1]) / np.sqrt(2)  # noqa: E731

@@ -14,13 +14,13 @@ from dog_core.cli import main
 from dog_core.data.loader import load_offline_dataset
 from dog_core.errors import DogError
 from dog_core.worlds.locomotion.ars import ARSConfig, LinearPolicy, train
+from dog_core.worlds.locomotion.behaviour import load_behaviour
 from dog_core.worlds.locomotion.datasets import (
     DEFAULT_POLICY_DIR,
     GAIT_SEGMENT,
     LEVELS,
     SPEEDS_MAX_BIAS,
     gait_share,
-    load_behaviour,
     parse_levels,
     speed_bias,
     write_episodes,

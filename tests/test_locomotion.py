@@ -10,8 +10,9 @@ import pytest
 
 from dog_core.cli import main
 from dog_core.data.loader import load_offline_dataset
+from dog_core.worlds.locomotion.behaviour import load_behaviour
 from dog_core.worlds.locomotion.bodies import BODIES
-from dog_core.worlds.locomotion.datasets import load_behaviour, write_episodes
+from dog_core.worlds.locomotion.datasets import write_episodes
 from dog_core.worlds.locomotion.rollouts import EpisodeRunner
 from dog_core.worlds.registry import get_world
 
@@ -63,9 +64,7 @@ def test_shipped_behaviour_policies_run_as_their_files_say(name):
     behaviour = load_behaviour(world.policy_dir(), scene=name)
     expert, medium = behaviour.expert_meta["evaluation"], behaviour.medium_meta["evaluation"]
     assert expert["return_mean"] > medium["return_mean"] + 4 * (expert["return_std"] + medium["return_std"])
-    runner = EpisodeRunner(BODIES[name].env_id, 1000)
-    w, b = behaviour.expert.affine()
-    episode = runner.run(w, b, seed=12345)
+    episode = EpisodeRunner(BODIES[name].env_id, 1000).run_policy(behaviour.expert.act, seed=12345)
     low = expert["return_mean"] - 4 * expert["return_std"] - 0.1 * abs(expert["return_mean"])
     assert episode.ret > low, (episode.ret, expert)
 
@@ -75,7 +74,7 @@ def test_walker_levels_written_with_medium_replay_replayed(minari_root, tmp_path
     levels, medium-replay the training run replayed from its seed up to the saved medium weights
     (no warning), the datasets carrying D4RL's Walker2d reference returns."""
     from dog_core.worlds.locomotion.ars import ARSConfig
-    from dog_core.worlds.locomotion.datasets import train_behaviour
+    from dog_core.worlds.locomotion.behaviour import train_behaviour
 
     policy = tmp_path / "policy"
     tiny = ARSConfig(
@@ -98,6 +97,50 @@ def test_walker_levels_written_with_medium_replay_replayed(minari_root, tmp_path
     assert (meta["ref_min_score"], meta["ref_max_score"]) == (1.629008, 4592.3)
 
 
+def test_sac_actor_runs_in_numpy_as_stable_baselines_predicts(tmp_path):
+    """The exported actor gives SB3's deterministic action, survives its files, and a corrupt file
+    is a one-line DogError."""
+    import gymnasium as gym
+    from stable_baselines3 import SAC
+
+    from dog_core.errors import DogError
+    from dog_core.worlds.locomotion.sac import MLPPolicy, _actor_policy
+
+    env = gym.make("Walker2d-v5")
+    model = SAC("MlpPolicy", env, seed=3, device="cpu")
+    policy = _actor_policy(model)
+    obs = np.stack([env.reset(seed=s)[0] for s in range(4)])
+    expected = model.predict(obs, deterministic=True)[0]
+    assert np.abs(policy.act(obs) - expected).max() < 1e-5
+    policy.save(tmp_path / "expert", {"role": "expert"})
+    again, meta = MLPPolicy.load(tmp_path / "expert")
+    assert meta["role"] == "expert" and np.array_equal(again.act(obs), policy.act(obs))
+    (tmp_path / "expert.safetensors").write_bytes(b"not a tensor file")
+    with pytest.raises(DogError, match="could not be read"):
+        MLPPolicy.load(tmp_path / "expert")
+
+
+def test_walker_sac_levels_and_medium_replay_rerun(minari_root, tmp_path, capsys):
+    """`generate --scene walker2d --policy-out DIR` trains SAC (a tiny run here) and writes the
+    levels, medium-replay the replay buffer up to the medium snapshot; recording medium-replay again
+    from the policy files re-runs SAC from its seed to the same weights and the same transitions."""
+    policy = tmp_path / "policy"
+    argv = ["generate", "--scene", "walker2d", "--policy-out", str(policy), "--sac-steps", "1200", "--steps", "300"]
+    assert main([*argv, "--level", "medium,medium-replay,expert", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "trained SAC on Walker2d-v5" in out and "warning" not in out, out
+    behaviour = load_behaviour(policy, scene="walker2d")
+    assert behaviour.is_sac and behaviour.medium_iteration <= behaviour.expert_meta["iteration"]
+    replay = load_offline_dataset("dog/walker2d-medium-replay-v0")
+    assert replay.num_steps == behaviour.medium_iteration  # every transition SAC saw until medium
+    assert load_offline_dataset("dog/walker2d-expert-v0").num_steps == 300
+    again = ["generate", "--scene", "walker2d", "--policy", str(policy), "--level", "medium-replay"]
+    assert main([*again, "--dataset-id", "dog/walker2d-again-v0", "--quiet"]) == 0
+    assert "warning" not in capsys.readouterr().out
+    a, b = load_offline_dataset("dog/walker2d-medium-replay-v0"), load_offline_dataset("dog/walker2d-again-v0")
+    assert a.num_steps == b.num_steps and np.array_equal(np.concatenate(a.actions), np.concatenate(b.actions))
+
+
 def test_official_style_ids_load(minari_root):
     """Local copies of Minari's `mujoco/halfcheetah/*` and `mujoco/walker2d/*` read through the loader."""
     for name, official in (("halfcheetah", "mujoco/halfcheetah/medium-v0"), ("walker2d", "mujoco/walker2d/expert-v0")):
@@ -114,6 +157,8 @@ def test_official_style_ids_load(minari_root):
     [
         (["generate", "--scene", "halfcheetah", "--level", "gaits"], "unknown halfcheetah level"),
         (["generate", "--scene", "walker2d", "--tall-iterations", "3"], "--tall-iterations"),
+        (["generate", "--scene", "walker2d", "--policy-out", "x", "--ars-iterations", "3"], "--sac-steps"),
+        (["generate", "--scene", "hopper", "--learner", "sac"], "--learner"),
         (["evaluate", "--scene", "walker2d", "--obstacle", "circle,x=1,y=1,r=0.5"], "--obstacle"),
     ],
 )

@@ -34,7 +34,8 @@ TINY = dict(
     replans=2,
     reference_replans=2,
     scaling_repeats=1,
-    max_steps=24,
+    max_steps=12,
+    eval_samples=2,  # the closed-loop success runs took most of what was left
     full_chain=False,  # the literal 1000-step chain took most of the smoke run's time
 )
 

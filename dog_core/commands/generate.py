@@ -29,9 +29,13 @@ class Generate(SceneFlags):
     policy: str | None = None
     """hopper, halfcheetah, walker2d: behaviour policy dir to record (default assets/policies/SCENE)"""
     policy_out: str | None = None
-    """hopper, halfcheetah, walker2d: train a new ARS behaviour policy (seeded by --seed) into this dir"""
+    """hopper, halfcheetah, walker2d: train a new behaviour policy (seeded by --seed) into this dir"""
+    learner: str | None = None
+    """halfcheetah, walker2d: ars or sac with --policy-out (default: walker2d sac, the others ars)"""
     ars_iterations: int | None = None
     """hopper, halfcheetah, walker2d: ARS updates with --policy-out"""
+    sac_steps: int | None = None
+    """walker2d (or --learner sac): SAC env steps with --policy-out (default 150000)"""
     tall_iterations: int | None = None
     """hopper: ARS updates fine-tuning the expert into the tall gait with --policy-out"""
     workers: int | None = None

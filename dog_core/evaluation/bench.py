@@ -234,13 +234,15 @@ def run_bench(
     max_steps: int | None = None,
     full_chain: bool = True,
     configs: list[BenchConfig] | None = None,
+    eval_samples: int | None = None,
     progress=print,
 ) -> dict:
     """Everything `python -m dog_core bench` prints, as one JSON-able dict.
 
     The reference costs ~10x per replan, so it runs `reference_episodes` / `reference_replans`
     (its success rate then has a wider error bar: both counts are in the report). Success is
-    measured on the world's bench scenarios that have a success test, with the world's agent.
+    measured on the world's bench scenarios that have a success test, with the world's agent and
+    its number of plans (`eval_samples` overrides it: the smoke run's).
     """
     configs = configs or default_configs(samples)
     scenarios = world.scenarios()
@@ -257,7 +259,7 @@ def run_bench(
             res = BenchResult(cfg.name, cfg.note, lat, episodes=n_ep)
             for name in measured:
                 sc = scenarios[name]
-                settings = replace(sc.sampler(cfg.settings), samples=world.sampler_defaults().samples)
+                settings = replace(sc.sampler(cfg.settings), samples=eval_samples or world.sampler_defaults().samples)
                 agent_cfg = scenario_agent_config(sc, replace(base, warm_start=cfg.warm_start), dims, {"warm_start"})
                 t1 = time.perf_counter()
                 out = evaluate_scenario(world, planner, executor, sc, n_ep, settings, agent_cfg)
@@ -284,6 +286,7 @@ def run_bench(
         "device": _device_name(planner.device),
         "threads": torch.get_num_threads(),
         "samples": samples,
+        "eval_samples": eval_samples or world.sampler_defaults().samples,
         "horizon": planner.horizon,
         "episodes": episodes,
         "configs": summaries,
@@ -327,7 +330,8 @@ def format_tables(report: dict) -> str:
     names = list(report["configs"][0]["success"])
     lines = [
         f"{report.get('scene', '?')}: {report['machine']}, {report['threads']} torch threads; {report['samples']} "
-        f"plans x horizon {report['horizon']}; success in closed loop, 8 plans per episode per replan",
+        f"plans x horizon {report['horizon']}; success in closed loop, "
+        f"{report.get('eval_samples', 8)} plans per episode per replan",
         "",
         "| configuration | p50 ms | p95 ms | speedup | "
         + "".join(f"{n} | " for n in names)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from dog_core.worlds.locomotion.ars import ARSConfig
 from dog_core.worlds.locomotion.datasets import DataBody
+from dog_core.worlds.locomotion.sac import SACConfig
 
 LEVELS = ("medium", "medium-replay", "expert", "medium-expert")
 """D4RL's locomotion levels (the hopper adds `speeds` and `gaits` of its own)."""
@@ -43,6 +44,8 @@ class Body:
     """Env steps a plan looks ahead (at stride 1)."""
     guide_scale: float
     """The world's guidance scale (the flat step), for every goal and level."""
+    sac: SACConfig | None = None
+    """Where set, `generate --policy-out` trains SAC, not ARS (`ars` stays for `--learner ars`)."""
 
     @property
     def z(self) -> int:
@@ -113,6 +116,8 @@ WALKER2D = Body(
     paper_scores={"medium": (75.3, 80.6), "medium-replay": (26.0, 85.3), "medium-expert": (107.5, 106.3)},
     plan_horizon=32,  # 0.26 s, the hopper's
     guide_scale=0.1,  # the hopper's
+    # ARS plateaued at a diving gait (510, normalised 11; docs/locomotion.md): SAC, as D4RL's data
+    sac=SACConfig(env_id="Walker2d-v5"),
 )
 """Walker2d-v5: 17 dims (z the torso's absolute height, velocities clipped to +-10); terminates
 when unhealthy; reward = forward speed + 1 alive - 0.001 |a|^2."""

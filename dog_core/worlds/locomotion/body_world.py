@@ -158,17 +158,15 @@ class LocomotionWorld(NoSuite):
         return ASSETS / "policies" / self.body.name
 
     def generate(self, config, progress: bool) -> None:
-        """Train (--policy-out) or load (--policy) the ARS behaviour policy, then record the levels."""
+        """Train (--policy-out) or load (--policy) the behaviour policy (ARS, or SAC where the body
+        says so or --learner asks), then record the levels."""
         from dataclasses import replace
 
         from dog_core.data.minari_writer import check_dataset_id_free
-        from dog_core.worlds.locomotion.datasets import (
-            GenerateLevelsConfig,
-            load_behaviour,
-            parse_levels,
-            train_behaviour,
-        )
+        from dog_core.worlds.locomotion.behaviour import load_behaviour, train_behaviour, train_sac_behaviour
+        from dog_core.worlds.locomotion.datasets import GenerateLevelsConfig, parse_levels
         from dog_core.worlds.locomotion.datasets import generate as generate_levels
+        from dog_core.worlds.locomotion.sac import SACConfig
 
         b = self.body
         if config.episode_steps is not None:
@@ -192,7 +190,27 @@ class LocomotionWorld(NoSuite):
         )
         for level in cfg.levels:
             check_dataset_id_free(cfg.dataset_id_for(level))
-        if config.policy_out is not None:
+        premade = {}
+        learner = config.learner or ("sac" if b.sac is not None else "ars")
+        if learner not in ("ars", "sac"):
+            raise DogError(f"--learner must be ars or sac, got {learner!r}")
+        if config.policy_out is not None and learner == "sac":
+            if config.ars_iterations is not None:
+                raise DogError("--ars-iterations is ARS's; SAC takes --sac-steps")
+            sac = replace(b.sac or SACConfig(env_id=b.env_id), seed=config.seed)
+            if config.sac_steps is not None:
+                sac = replace(
+                    sac, total_steps=config.sac_steps, learning_starts=min(sac.learning_starts, config.sac_steps // 2)
+                )
+            behaviour, premade["medium-replay"] = train_sac_behaviour(sac, config.policy_out, progress=progress)
+            t = behaviour.training
+            print(
+                f"trained SAC on {b.env_id} (seed {sac.seed}): {t['env_steps']:,} env steps in {t['wall_s']:.0f} s "
+                f"({t['steps_per_s']:,.0f} steps/s); wrote {config.policy_out}"
+            )
+        elif config.policy_out is not None:
+            if config.sac_steps is not None:
+                raise DogError("--sac-steps is SAC's; ARS takes --ars-iterations")
             ars = replace(b.ars, seed=config.seed, workers=workers)
             if config.ars_iterations is not None:
                 ars = replace(ars, iterations=config.ars_iterations)
@@ -211,10 +229,12 @@ class LocomotionWorld(NoSuite):
         for role, meta in (("expert", behaviour.expert_meta), ("medium", behaviour.medium_meta)):
             ev = meta["evaluation"]
             print(
-                f"  {role} policy: iteration {meta['iteration']}, return {ev['return_mean']:.0f} +- "
+                f"  {role} policy: {'SAC step' if behaviour.is_sac else 'iteration'} {meta['iteration']}, return {ev['return_mean']:.0f} +- "
                 f"{ev['return_std']:.0f} over {ev['episodes']} episodes"
             )
-        generate_levels(cfg, behaviour, progress=progress, on_written=lambda r: print(f"wrote dataset {r.line()}"))
+        generate_levels(
+            cfg, behaviour, progress=progress, on_written=lambda r: print(f"wrote dataset {r.line()}"), premade=premade
+        )
 
 
 _MEANINGS = {

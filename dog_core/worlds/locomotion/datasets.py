@@ -31,25 +31,23 @@ JSON, and `training.json`, the whole ARS run) live in `assets/policies/<body>/`.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from dog_core.errors import DogError
 from dog_core.worlds.base import ASSETS
-from dog_core.worlds.locomotion.ars import ARSConfig, LinearPolicy, config_dict, config_from_dict, evaluate, train
+from dog_core.worlds.locomotion.ars import LinearPolicy
+from dog_core.worlds.locomotion.behaviour import Behaviour, Policy, replay_training
 from dog_core.worlds.locomotion.env import VX
 from dog_core.worlds.locomotion.rollouts import Episode, RolloutPool
 
 ENV_ID = "Hopper-v5"
 LEVELS = ("medium", "medium-replay", "expert", "medium-expert", "speeds", "gaits")
 DEFAULT_POLICY_DIR = ASSETS / "policies" / "hopper"
-MEDIUM_FRACTION = 1 / 3
 SPEEDS_MAX_BIAS = 1.0
 """m/s: the largest bias on the expert's forward-speed reading in `speeds` (1.0: ~0.6 m/s)."""
 SPEEDS_SEGMENT = 200
@@ -98,122 +96,6 @@ def level_of(dataset_id: str, body: DataBody = HOPPER_DATA) -> str | None:
     return next((lv for lv in body.levels if dataset_id == dataset_id_for(lv, body=body)), None)
 
 
-# The behaviour policies
-
-
-@dataclass
-class Behaviour:
-    """The expert and medium policies and the record of the ARS run they came from."""
-
-    expert: LinearPolicy
-    medium: LinearPolicy
-    expert_meta: dict
-    medium_meta: dict
-    training: dict
-    """ARS config, curve, every evaluated snapshot, the medium iteration and timings."""
-    tall: LinearPolicy | None = None
-    """The expert fine-tuned for a taller gait (`gaits`), where the policy dir holds one."""
-    tall_meta: dict | None = None
-
-    @property
-    def medium_iteration(self) -> int:
-        return int(self.medium_meta["iteration"])
-
-
-def _final_eval_seeds(seed: int, n: int) -> list[int]:
-    """Reset seeds for the reported evaluations: apart from training's and the datasets'."""
-    return [int(s) for s in np.random.default_rng([seed, 2]).integers(0, 2**31 - 1, size=n)]
-
-
-def _summary(episodes: list[Episode]) -> dict:
-    rets = np.array([e.ret for e in episodes])
-    return {
-        "return_mean": float(rets.mean()),
-        "return_std": float(rets.std()),
-        "episode_steps_mean": float(np.mean([e.steps for e in episodes])),
-        "episodes": len(episodes),
-    }
-
-
-def train_behaviour(
-    config: ARSConfig, out_dir: str | Path, eval_episodes: int = 10, progress: bool = True
-) -> Behaviour:
-    """Train ARS, pick the expert and medium snapshots, evaluate both, write them to `out_dir`."""
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise DogError(f"cannot create policy dir {out}: {e.strerror}") from None
-
-    def log(s) -> None:
-        if progress:
-            tqdm.write(
-                f"  ARS iteration {s.iteration}: eval return {s.eval_mean:.0f} +- {s.eval_std:.0f} ({s.env_steps:,} steps)"
-            )
-
-    result = train(config, progress=progress, on_snapshot=log)
-    snaps = sorted(result.snapshots, key=lambda s: s.iteration)
-    best = result.best
-    seeds = _final_eval_seeds(config.seed, eval_episodes)
-    with RolloutPool(config.env_id, config.max_episode_steps, config.workers) as pool:
-        expert_eval = _summary(evaluate(best.policy, pool, seeds))
-        target = MEDIUM_FRACTION * expert_eval["return_mean"]
-        # the trained snapshot before the expert whose return is closest to the target
-        candidates = [s for s in snaps if 0 < s.iteration <= best.iteration] or [best]
-        medium = min(candidates, key=lambda s: (abs(s.eval_mean - target), s.iteration))
-        medium_eval = _summary(evaluate(medium.policy, pool, seeds))
-    common = {"env_id": config.env_id, "seed": config.seed, "algorithm": "ARS V2-t (linear policy)"}
-    expert_meta = {**common, "role": "expert", "iteration": best.iteration, "train_env_steps": best.env_steps}
-    expert_meta["evaluation"] = expert_eval
-    medium_meta = {**common, "role": "medium", "iteration": medium.iteration, "train_env_steps": medium.env_steps}
-    medium_meta["evaluation"] = medium_eval
-    medium_meta["target_return"] = target
-    training = {
-        "config": config_dict(config),
-        "env_steps": result.env_steps,
-        "wall_s": result.wall_s,
-        "steps_per_s": result.env_steps / result.wall_s if result.wall_s > 0 else None,
-        "expert_iteration": best.iteration,
-        "medium_iteration": medium.iteration,
-        "medium_target_return": target,
-        "final_eval_episodes": eval_episodes,
-        "snapshots": [
-            {"iteration": s.iteration, "eval_mean": s.eval_mean, "eval_std": s.eval_std, "env_steps": s.env_steps}
-            for s in snaps
-        ],
-        "curve": result.curve,
-    }
-    best.policy.save(out / "expert", expert_meta)
-    medium.policy.save(out / "medium", medium_meta)
-    (out / "training.json").write_text(json.dumps(training, indent=1) + "\n")
-    return Behaviour(best.policy, medium.policy, expert_meta, medium_meta, training)
-
-
-def load_behaviour(directory: str | Path, scene: str = "hopper") -> Behaviour:
-    """Read the files `train_behaviour` wrote; anything missing or corrupt is a one-line DogError."""
-    d = Path(directory)
-    if not d.is_dir():
-        raise DogError(
-            f"no behaviour policy at {d}; train one with `python -m dog_core generate --scene {scene} --policy-out {d}`"
-        )
-    expert, expert_meta = LinearPolicy.load(d / "expert")
-    medium, medium_meta = LinearPolicy.load(d / "medium")
-    path = d / "training.json"
-    try:
-        training = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DogError(f"policy dir {d} lacks training.json") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise DogError(f"{path} is not valid JSON: {e}") from None
-    if not isinstance(training, dict) or not isinstance(training.get("config"), dict):
-        raise DogError(f"{path} does not hold an ARS config")
-    if not isinstance(medium_meta.get("iteration"), int):
-        raise DogError(f"{d / 'medium.json'} does not say at which iteration it was taken")
-    config_from_dict(training["config"])  # validates it
-    tall, tall_meta = LinearPolicy.load(d / "tall") if (d / "tall.json").exists() else (None, None)
-    return Behaviour(expert, medium, expert_meta, medium_meta, training, tall, tall_meta)
-
-
 # Recording
 
 
@@ -234,7 +116,7 @@ def gait_share(seed: int, steps: int, segment: int = GAIT_SEGMENT) -> np.ndarray
 
 
 def record(
-    policy: LinearPolicy,
+    policy: Policy,
     pool: RolloutPool,
     steps: int,
     seed: int,
@@ -248,9 +130,11 @@ def record(
     `speed_biased`, each episode sees its own `speed_bias` added to its forward-speed reading; with
     `second`, each episode switches between the two policies as its `gait_share` draws."""
     rng = np.random.default_rng(seed)
+    if not isinstance(policy, LinearPolicy):  # SAC's actor: the policy as it is, with its noise
+        if speed_biased or second is not None:
+            raise DogError("speed-biased and two-gait levels record a linear (ARS) policy")
+        return _record_episodes(lambda s: (policy, s, action_noise), pool, steps, rng, progress, desc)
     w, b = policy.affine()
-    episodes: list[Episode] = []
-    total = 0
     t_max = pool.runner.max_episode_steps
 
     w2, b2 = second.affine() if second is not None else (None, None)
@@ -265,6 +149,15 @@ def record(
             return (w, b, s, action_noise)
         return (w, b, s, action_noise, np.outer(speed_bias(s, t_max), w[:, VX]))  # W (obs + delta e_vx)
 
+    return _record_episodes(job, pool, steps, rng, progress, desc)
+
+
+def _record_episodes(
+    job: Callable[[int], tuple], pool: RolloutPool, steps: int, rng, progress: bool, desc: str
+) -> list[Episode]:
+    """Episodes of the pool's jobs (one per reset seed drawn from `rng`) until exactly `steps` steps."""
+    episodes: list[Episode] = []
+    total = 0
     bar = tqdm(total=steps, desc=desc, unit="step", unit_scale=True, disable=not progress)
     try:
         while total < steps:
@@ -273,43 +166,13 @@ def record(
             for ep in pool.run(jobs):
                 if total >= steps:
                     break
-                ep = _cut(ep, steps - total)
+                ep = ep.first(steps - total)
                 episodes.append(ep)
                 total += ep.steps
                 bar.update(ep.steps)
     finally:
         bar.close()
     return episodes
-
-
-def _cut(ep: Episode, n: int) -> Episode:
-    """The first n steps of an episode; a cut ends it with a truncation."""
-    if ep.steps <= n:
-        return ep
-    trunc = ep.truncations[:n].copy()
-    trunc[-1] = True
-    term = ep.terminations[:n].copy()
-    return Episode(ep.observations[: n + 1], ep.actions[:n], ep.rewards[:n], term, trunc, ep.seed)
-
-
-def replay_training(behaviour: Behaviour, workers: int, progress: bool = True) -> tuple[list[Episode], bool]:
-    """Every training episode up to the medium snapshot, by re-running ARS from its seed; and
-    whether the re-run reached the saved medium weights exactly."""
-    k = behaviour.medium_iteration
-    if k <= 0:
-        raise DogError("the medium snapshot is the untrained policy: no training episodes precede it (train longer)")
-    config = config_from_dict({**behaviour.training["config"], "workers": workers})
-    result = train(config, progress=progress, stop_at_iteration=k, record=True, evaluate_snapshots=False)
-    m = behaviour.medium
-    same = all(
-        np.array_equal(a, b)
-        for a, b in (
-            (result.policy.weights, m.weights),
-            (result.policy.obs_mean, m.obs_mean),
-            (result.policy.obs_std, m.obs_std),
-        )
-    )
-    return result.log, same
 
 
 # Writing
@@ -410,20 +273,20 @@ def generate(
     behaviour: Behaviour,
     progress: bool = True,
     on_written: Callable[[DatasetReport], None] | None = None,
+    premade: dict[str, list[Episode]] | None = None,
 ) -> list[DatasetReport]:
-    """Record and write the datasets `config.levels` asks for; checks every id is free first."""
+    """Record and write the datasets `config.levels` asks for; checks every id is free first.
+    `premade` holds a level's episodes already in hand (SAC's medium-replay, from the run itself)."""
     from dog_core.data.minari_writer import check_dataset_id_free
 
     for level in config.levels:
         check_dataset_id_free(config.dataset_id_for(level))
-    ars, body = behaviour.training["config"], config.body
-    src = (
-        f"ARS V2-t linear policy trained on {body.env_id} (seed {ars['seed']}, {ars['directions']} directions, "
-        f"top {ars['top_directions']}, step {ars['step_size']}, noise {ars['noise']})"
-    )
-    made: dict[str, list[Episode]] = {}
+    learner, body = behaviour.training["config"], config.body
+    src = behaviour.source()
+    unit = "SAC step" if behaviour.is_sac else "iteration"
+    made: dict[str, list[Episode]] = dict(premade or {})
     reports = []
-    with RolloutPool(body.env_id, ars["max_episode_steps"], config.workers) as pool:
+    with RolloutPool(body.env_id, learner["max_episode_steps"], config.workers) as pool:
 
         def episodes_of(level: str) -> tuple[list[Episode], list[str]]:
             if level in made:
@@ -456,10 +319,12 @@ def generate(
             else:
                 eps, notes = episodes_of(level)
                 what = {
-                    "medium": f"{config.steps} steps of the medium policy (iteration {behaviour.medium_iteration})",
-                    "expert": f"{config.steps} steps of the expert policy (iteration {behaviour.expert_meta['iteration']})",
+                    "medium": f"{config.steps} steps of the medium policy ({unit} {behaviour.medium_iteration})",
+                    "expert": f"{config.steps} steps of the expert policy ({unit} {behaviour.expert_meta['iteration']})",
                     "medium-replay": (
-                        f"every training episode until the medium policy (iterations 0-{behaviour.medium_iteration - 1})"
+                        f"SAC's replay buffer until the medium policy (its first {behaviour.medium_iteration:,} env steps)"
+                        if behaviour.is_sac
+                        else f"every training episode until the medium policy (iterations 0-{behaviour.medium_iteration - 1})"
                     ),
                     "speeds": (
                         f"{config.steps} steps of the expert policy seeing its forward speed raised by a bias "
@@ -478,7 +343,7 @@ def generate(
                 dataset_id,
                 eps,
                 description=f"{body.name} {level}: {what}{noise}; reset seeds from seed {config.seed}. Policy: {src}.",
-                algorithm_name="ars-v2t-linear",
+                algorithm_name="sac-sb3-mlp" if behaviour.is_sac else "ars-v2t-linear",
                 body=body,
             )
             rets = np.array([e.ret for e in eps])

@@ -148,13 +148,8 @@ class HopperWorld(NoSuite):
         """Train (--policy-out) or load (--policy) the ARS behaviour policy, then record the levels."""
         from dog_core.data.minari_writer import check_dataset_id_free
         from dog_core.worlds.locomotion.ars import ARSConfig
-        from dog_core.worlds.locomotion.datasets import (
-            DEFAULT_POLICY_DIR,
-            GenerateLevelsConfig,
-            load_behaviour,
-            parse_levels,
-            train_behaviour,
-        )
+        from dog_core.worlds.locomotion.behaviour import load_behaviour, train_behaviour
+        from dog_core.worlds.locomotion.datasets import DEFAULT_POLICY_DIR, GenerateLevelsConfig, parse_levels
         from dog_core.worlds.locomotion.datasets import generate as generate_levels
         from dog_core.worlds.locomotion.gaits import TallGaitConfig, train_tall_gait
 
@@ -162,6 +157,9 @@ class HopperWorld(NoSuite):
             raise no_such(self.scene.name, "--episode-steps", "an episode ends when it falls or after 1000 steps")
         if config.policy is not None and config.policy_out is not None:
             raise DogError("give --policy (use a trained policy) or --policy-out (train a new one), not both")
+        for flag in ("learner", "sac_steps"):
+            if getattr(config, flag, None) is not None:
+                raise no_such(self.scene.name, f"--{flag.replace('_', '-')}", "the hopper's behaviour policy is ARS's")
         if config.tall_iterations is not None and config.policy_out is None:
             raise DogError("--tall-iterations fine-tunes a new tall gait: give it with --policy-out")
         workers = config.workers if config.workers is not None else max(1, min(os.cpu_count() or 1, 8))

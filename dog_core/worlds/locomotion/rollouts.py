@@ -56,6 +56,15 @@ class Episode:
     def ret(self) -> float:
         return float(self.rewards.sum())
 
+    def first(self, n: int) -> Episode:
+        """The first n steps; a cut ends the episode with a truncation."""
+        if self.steps <= n:
+            return self
+        trunc = self.truncations[:n].copy()
+        trunc[-1] = True
+        term = self.terminations[:n].copy()
+        return Episode(self.observations[: n + 1], self.actions[:n], self.rewards[:n], term, trunc, self.seed)
+
 
 class EpisodeRunner:
     """Runs episodes of an affine policy in one env, each from `env.reset(seed=...)`.
@@ -123,12 +132,34 @@ class EpisodeRunner:
         (term if terminated else trunc)[-1] = True
         return Episode(obs[: t + 1].copy(), act[:t].copy(), rew[:t].copy(), term, trunc, int(seed))
 
-    def _loop_gym(self, w, b, noise, obs, act, rew) -> tuple[int, bool]:
+    def run_policy(self, act_fn: Callable[[np.ndarray], np.ndarray], seed: int, action_noise: float = 0.0) -> Episode:
+        """One episode of a = clip(act_fn(obs) [+ N(0, action_noise)]) from reset seed `seed`: any
+        policy (SAC's actor); `run` is the affine policies' faster path."""
+        obs0, _ = self.env.reset(seed=int(seed))
+        t_max = self.max_episode_steps
+        noise = None
+        if action_noise > 0:
+            noise = np.random.default_rng([int(seed), 7]).normal(0.0, action_noise, size=(t_max, self.act_dim))
+        obs = np.empty((t_max + 1, self.obs_dim))
+        act = np.empty((t_max, self.act_dim), dtype=self.action_dtype)
+        rew = np.empty(t_max)
+        obs[0] = obs0
+        loop = self._loop_direct if self.direct else self._loop_gym
+        t, terminated = loop(None, None, noise, obs, act, rew, act_fn)
+        term = np.zeros(t, dtype=bool)
+        trunc = np.zeros(t, dtype=bool)
+        (term if terminated else trunc)[-1] = True
+        return Episode(obs[: t + 1].copy(), act[:t].copy(), rew[:t].copy(), term, trunc, int(seed))
+
+    def _loop_gym(self, w, b, noise, obs, act, rew, act_fn=None) -> tuple[int, bool]:
         step = self.env.unwrapped.step
         lo, hi = self.action_low, self.action_high
-        per_step = w.ndim == 3
+        per_step = w is not None and w.ndim == 3
         for t in range(len(act)):
-            a = w[t] @ obs[t] + b[t] if per_step else w @ obs[t] + b
+            if act_fn is not None:
+                a = np.array(act_fn(obs[t]), dtype=np.float64)
+            else:
+                a = w[t] @ obs[t] + b[t] if per_step else w @ obs[t] + b
             if noise is not None:
                 a += noise[t]
             np.clip(a, lo, hi, out=a)
@@ -140,14 +171,17 @@ class EpisodeRunner:
                 return t + 1, True
         return len(act), False
 
-    def _loop_direct(self, w, b, noise, obs, act, rew) -> tuple[int, bool]:
+    def _loop_direct(self, w, b, noise, obs, act, rew, act_fn=None) -> tuple[int, bool]:
         """The env's step arithmetic, in the same order, so the floats come out the same."""
         u, step = self.env.unwrapped, self.direct_step
         model, data, nstep, dt = u.model, u.data, u.frame_skip, u.dt
         lo, hi = self.action_low, self.action_high
-        per_step = w.ndim == 3
+        per_step = w is not None and w.ndim == 3
         for t in range(len(act)):
-            a = w[t] @ obs[t] + b[t] if per_step else w @ obs[t] + b
+            if act_fn is not None:
+                a = np.array(act_fn(obs[t]), dtype=np.float64)
+            else:
+                a = w[t] @ obs[t] + b[t] if per_step else w @ obs[t] + b
             if noise is not None:
                 a += noise[t]
             np.clip(a, lo, hi, out=a)
@@ -168,9 +202,16 @@ def _init_worker(env_id: str, max_episode_steps: int) -> None:
     _RUNNER = EpisodeRunner(env_id, max_episode_steps)
 
 
+def _run_job(runner: EpisodeRunner, job: tuple) -> Episode:
+    """(w, b, seed, ...) runs the affine path; (policy, seed[, noise]) any policy with `.act`."""
+    if hasattr(job[0], "act"):
+        return runner.run_policy(job[0].act, *job[1:])
+    return runner.run(*job)
+
+
 def _run_jobs(jobs: list[tuple]) -> list[Episode]:
     assert _RUNNER is not None
-    return [_RUNNER.run(*job) for job in jobs]
+    return [_run_job(_RUNNER, job) for job in jobs]
 
 
 class RolloutPool:
@@ -192,10 +233,11 @@ class RolloutPool:
             )
 
     def run(self, jobs: Sequence[tuple]) -> list[Episode]:
-        """The episodes of `jobs` (w, b, reset seed, action noise[, action offsets[, other policy]]), in order."""
+        """The episodes of `jobs` (w, b, reset seed, action noise[, action offsets[, other policy]], or
+        policy, reset seed[, action noise]), in order."""
         jobs = list(jobs)
         if self._pool is None or len(jobs) < 2:
-            return [self.runner.run(*j) for j in jobs]
+            return [_run_job(self.runner, j) for j in jobs]
         k = min(self.workers, len(jobs))
         # interleaved chunks balance short and long episodes; the results are put back in order
         chunks = [jobs[i::k] for i in range(k)]

@@ -22,7 +22,7 @@ from dog_core.worlds.maze.layouts import LAYOUT_TEXTS, get_layout
 from dog_core.worlds.maze.metrics import maze_line, maze_metrics, plot_results
 from dog_core.worlds.maze.scenarios import PAPER_START, SCENARIOS, layout_scenarios
 
-HOPPER_ONLY = ("level", "policy", "policy_out", "ars_iterations", "tall_iterations", "workers")
+HOPPER_ONLY = ("level", "policy", "policy_out", "learner", "ars_iterations", "sac_steps", "tall_iterations", "workers")
 
 PLAN_SHAPES: dict[str, tuple[int, int]] = {"open": (64, 2), "umaze": (64, 2), "medium": (64, 4), "large": (96, 4)}
 """Per layout, (H, k): states per plan and env steps per plan step, so a plan reaches across the
