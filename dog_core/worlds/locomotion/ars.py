@@ -18,7 +18,6 @@ spreads the rollouts over processes.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -29,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from dog_core.errors import DogError
+from dog_core.worlds.locomotion.policy_files import read_policy_files, write_policy_files
 from dog_core.worlds.locomotion.rollouts import Episode, EpisodeRunner, RolloutPool  # noqa: F401 (Episode: annotations)
 
 POLICY_FORMAT = "dog-linear-policy-v1"
@@ -62,43 +62,16 @@ class LinearPolicy:
 
     def save(self, stem: str | Path, meta: dict | None = None) -> None:
         """Write `stem.safetensors` (the arrays) and `stem.json` (what they are and where from)."""
-        from safetensors.numpy import save_file
-
-        stem = Path(stem)
-        stem.parent.mkdir(parents=True, exist_ok=True)
-        tensors = {
-            "weights": np.ascontiguousarray(self.weights, dtype=np.float64),
-            "obs_mean": np.ascontiguousarray(self.obs_mean, dtype=np.float64),
-            "obs_std": np.ascontiguousarray(self.obs_std, dtype=np.float64),
-            "action_low": np.ascontiguousarray(self.action_low, dtype=np.float64),
-            "action_high": np.ascontiguousarray(self.action_high, dtype=np.float64),
-        }
-        save_file(tensors, str(stem.with_suffix(".safetensors")), metadata={"format": POLICY_FORMAT})
-        info = {"format": POLICY_FORMAT, "obs_dim": int(self.weights.shape[1]), "act_dim": int(self.weights.shape[0])}
-        info.update(meta or {})
-        stem.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
+        names = ("weights", "obs_mean", "obs_std", "action_low", "action_high")
+        tensors = {n: np.ascontiguousarray(getattr(self, n), dtype=np.float64) for n in names}
+        info = {"obs_dim": int(self.weights.shape[1]), "act_dim": int(self.weights.shape[0]), **(meta or {})}
+        write_policy_files(stem, tensors, POLICY_FORMAT, info)
 
     @classmethod
     def load(cls, stem: str | Path) -> tuple[LinearPolicy, dict]:
         """Read a policy written by `save`; a missing or corrupt file is a one-line DogError."""
-        from safetensors import SafetensorError
-        from safetensors.numpy import load_file
-
-        stem = Path(stem)
-        st, js = stem.with_suffix(".safetensors"), stem.with_suffix(".json")
-        for p in (st, js):
-            if not p.is_file():
-                raise DogError(f"policy file {p} not found")
-        try:
-            meta = json.loads(js.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise DogError(f"policy file {js} is not valid JSON: {e}") from None
-        if not isinstance(meta, dict) or meta.get("format") != POLICY_FORMAT:
-            raise DogError(f"policy file {js} is not a {POLICY_FORMAT} file")
-        try:
-            t = load_file(str(st))
-        except (SafetensorError, OSError, ValueError) as e:
-            raise DogError(f"policy file {st} could not be read: {e}") from None
+        t, meta = read_policy_files(stem, POLICY_FORMAT)
+        st = Path(stem).with_suffix(".safetensors")
         names = ("weights", "obs_mean", "obs_std", "action_low", "action_high")
         missing = [n for n in names if n not in t]
         if missing:

@@ -15,6 +15,7 @@ from tqdm import tqdm
 
 from dog_core.errors import DogError
 from dog_core.worlds.locomotion.ars import ARSConfig, LinearPolicy, config_dict, config_from_dict, evaluate, train
+from dog_core.worlds.locomotion.policy_files import policy_format
 from dog_core.worlds.locomotion.rollouts import Episode, RolloutPool
 from dog_core.worlds.locomotion.sac import (
     MLP_POLICY_FORMAT,
@@ -64,6 +65,15 @@ class Behaviour:
         )
 
 
+def _policy_dir(out_dir: str | Path) -> Path:
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise DogError(f"cannot create policy dir {out}: {e.strerror}") from None
+    return out
+
+
 def _final_eval_seeds(seed: int, n: int) -> list[int]:
     """Reset seeds for the reported evaluations: apart from training's and the datasets'."""
     return [int(s) for s in np.random.default_rng([seed, 2]).integers(0, 2**31 - 1, size=n)]
@@ -83,11 +93,7 @@ def train_behaviour(
     config: ARSConfig, out_dir: str | Path, eval_episodes: int = 10, progress: bool = True
 ) -> Behaviour:
     """Train ARS, pick the expert and medium snapshots, evaluate both, write them to `out_dir`."""
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise DogError(f"cannot create policy dir {out}: {e.strerror}") from None
+    out = _policy_dir(out_dir)
 
     def log(s) -> None:
         if progress:
@@ -134,12 +140,7 @@ def train_behaviour(
 
 
 def _load_policy(stem: Path) -> tuple[Policy, dict]:
-    js = stem.with_suffix(".json")
-    try:
-        fmt = json.loads(js.read_text()).get("format") if js.is_file() else None
-    except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
-        fmt = None
-    return MLPPolicy.load(stem) if fmt == MLP_POLICY_FORMAT else LinearPolicy.load(stem)
+    return MLPPolicy.load(stem) if policy_format(stem) == MLP_POLICY_FORMAT else LinearPolicy.load(stem)
 
 
 def load_behaviour(directory: str | Path, scene: str = "hopper") -> Behaviour:
@@ -203,11 +204,7 @@ def train_sac_behaviour(
     """Train SAC, pick the expert and medium snapshots, evaluate both, write them to `out_dir`;
     also the replay buffer up to the medium snapshot (medium-replay's episodes), so the run that
     made the policies needs no re-run to record it."""
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise DogError(f"cannot create policy dir {out}: {e.strerror}") from None
+    out = _policy_dir(out_dir)
 
     def log(entry: dict) -> None:
         if progress:

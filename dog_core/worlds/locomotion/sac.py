@@ -13,7 +13,6 @@ re-running SAC to the medium snapshot, as ARS's replay is (`datasets.replay_trai
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -23,6 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from dog_core.errors import DogError
+from dog_core.worlds.locomotion.policy_files import read_policy_files, write_policy_files
 from dog_core.worlds.locomotion.rollouts import Episode, RolloutPool
 
 MLP_POLICY_FORMAT = "dog-mlp-policy-v1"
@@ -55,49 +55,20 @@ class MLPPolicy:
 
     def save(self, stem: str | Path, meta: dict | None = None) -> None:
         """Write `stem.safetensors` (the arrays) and `stem.json` (what they are and where from)."""
-        from safetensors.numpy import save_file
-
-        stem = Path(stem)
-        stem.parent.mkdir(parents=True, exist_ok=True)
         tensors = {"action_low": self.action_low.astype(np.float64), "action_high": self.action_high.astype(np.float64)}
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             tensors[f"layer{i}.weight"] = np.ascontiguousarray(w, dtype=np.float32)
             tensors[f"layer{i}.bias"] = np.ascontiguousarray(b, dtype=np.float32)
-        save_file(tensors, str(stem.with_suffix(".safetensors")), metadata={"format": MLP_POLICY_FORMAT})
-        info = {
-            "format": MLP_POLICY_FORMAT,
-            "obs_dim": self.obs_dim,
-            "act_dim": self.act_dim,
-            "layers": len(self.weights),
-        }
-        info.update(meta or {})
-        stem.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
+        info = {"obs_dim": self.obs_dim, "act_dim": self.act_dim, "layers": len(self.weights), **(meta or {})}
+        write_policy_files(stem, tensors, MLP_POLICY_FORMAT, info)
 
     @classmethod
     def load(cls, stem: str | Path) -> tuple[MLPPolicy, dict]:
         """Read a policy written by `save`; a missing or corrupt file is a one-line DogError."""
-        from safetensors import SafetensorError
-        from safetensors.numpy import load_file
-
-        stem = Path(stem)
-        st, js = stem.with_suffix(".safetensors"), stem.with_suffix(".json")
-        for p in (st, js):
-            if not p.is_file():
-                raise DogError(f"policy file {p} not found")
-        try:
-            meta = json.loads(js.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise DogError(f"policy file {js} is not valid JSON: {e}") from None
-        if (
-            not isinstance(meta, dict)
-            or meta.get("format") != MLP_POLICY_FORMAT
-            or not isinstance(meta.get("layers"), int)
-        ):
-            raise DogError(f"policy file {js} is not a {MLP_POLICY_FORMAT} file")
-        try:
-            t = load_file(str(st))
-        except (SafetensorError, OSError, ValueError) as e:
-            raise DogError(f"policy file {st} could not be read: {e}") from None
+        t, meta = read_policy_files(stem, MLP_POLICY_FORMAT)
+        st = Path(stem).with_suffix(".safetensors")
+        if not isinstance(meta.get("layers"), int):
+            raise DogError(f"policy file {st.with_suffix('.json')} does not say how many layers it has")
         n = meta["layers"]
         names = [f"layer{i}.{k}" for i in range(n) for k in ("weight", "bias")] + ["action_low", "action_high"]
         missing = [k for k in names if k not in t]
