@@ -74,6 +74,18 @@ def _policy_dir(out_dir: str | Path) -> Path:
     return out
 
 
+def _metas(config, algorithm: str, expert: tuple, medium: tuple, target: float) -> tuple[dict, dict]:
+    """The expert's and the medium's JSON: (iteration, env steps of training, evaluation) each."""
+    common = {"env_id": config.env_id, "seed": config.seed, "algorithm": algorithm}
+    metas = []
+    for role, (iteration, steps, evaluation) in (("expert", expert), ("medium", medium)):
+        metas.append(
+            {**common, "role": role, "iteration": iteration, "train_env_steps": steps, "evaluation": evaluation}
+        )
+    metas[1]["target_return"] = target
+    return metas[0], metas[1]
+
+
 def _final_eval_seeds(seed: int, n: int) -> list[int]:
     """Reset seeds for the reported evaluations: apart from training's and the datasets'."""
     return [int(s) for s in np.random.default_rng([seed, 2]).integers(0, 2**31 - 1, size=n)]
@@ -112,12 +124,13 @@ def train_behaviour(
         candidates = [s for s in snaps if 0 < s.iteration <= best.iteration] or [best]
         medium = min(candidates, key=lambda s: (abs(s.eval_mean - target), s.iteration))
         medium_eval = _summary(evaluate(medium.policy, pool, seeds))
-    common = {"env_id": config.env_id, "seed": config.seed, "algorithm": "ARS V2-t (linear policy)"}
-    expert_meta = {**common, "role": "expert", "iteration": best.iteration, "train_env_steps": best.env_steps}
-    expert_meta["evaluation"] = expert_eval
-    medium_meta = {**common, "role": "medium", "iteration": medium.iteration, "train_env_steps": medium.env_steps}
-    medium_meta["evaluation"] = medium_eval
-    medium_meta["target_return"] = target
+    expert_meta, medium_meta = _metas(
+        config,
+        "ARS V2-t (linear policy)",
+        (best.iteration, best.env_steps, expert_eval),
+        (medium.iteration, medium.env_steps, medium_eval),
+        target,
+    )
     training = {
         "config": config_dict(config),
         "env_steps": result.env_steps,
@@ -222,12 +235,13 @@ def train_sac_behaviour(
         candidates = [s for s in result.snapshots if s.step <= best.step]
         medium = min(candidates, key=lambda s: (abs(s.eval_mean - target), s.step))
         medium_eval = _summary(pool.run([(medium.policy, s) for s in seeds]))
-    common = {"env_id": config.env_id, "seed": config.seed, "algorithm": "SAC (stable-baselines3, MLP actor)"}
-    expert_meta = {**common, "role": "expert", "iteration": best.step, "train_env_steps": best.step}
-    expert_meta["evaluation"] = expert_eval
-    medium_meta = {**common, "role": "medium", "iteration": medium.step, "train_env_steps": medium.step}
-    medium_meta["evaluation"] = medium_eval
-    medium_meta["target_return"] = target
+    expert_meta, medium_meta = _metas(
+        config,
+        "SAC (stable-baselines3, MLP actor)",
+        (best.step, best.step, expert_eval),
+        (medium.step, medium.step, medium_eval),
+        target,
+    )
     training = {
         "algorithm": "sac",
         "config": sac_config_dict(config),
