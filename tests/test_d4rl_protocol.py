@@ -4,12 +4,11 @@ refusals, and that DOG, steered only by a reach term, scores above its own ungui
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from cli_runner import run_dog
 
 from dog_core.errors import DogError
 from dog_core.worlds.maze.d4rl import REFERENCE_RETURNS, draw_episodes, normalised, sparse_returns
@@ -57,11 +56,7 @@ def test_the_sparse_return_counts_steps_within_half_a_metre_and_normalises_with_
     ],
 )
 def test_the_protocol_refuses_what_it_cannot_run_in_one_line(scene, flags, needle):
-    out = subprocess.run(
-        [sys.executable, "-m", "dog_core", "evaluate", "--scene", scene, "--protocol", "d4rl", *flags],
-        capture_output=True,
-        text=True,
-    )
+    out = run_dog("evaluate", "--scene", scene, "--protocol", "d4rl", *flags)
     assert out.returncode == 2 and needle in out.stderr and len(out.stderr.strip().splitlines()) == 1
 
 
@@ -79,12 +74,8 @@ def test_guided_by_reach_alone_dog_scores_above_its_unguided_planner(tmp_path):
     assert guided.rollout.states.shape[1] == UMAZE.scene.max_episode_steps + 1, "no end on arrival"
     assert guided.scores.mean() > unguided.scores.mean() + 30
     out = tmp_path / "d4rl.json"
-    subprocess.run(
-        [sys.executable, "-m", "dog_core", "evaluate", "--scene", "maze2d-umaze", "--protocol", "d4rl-multi"]
-        + ["--episodes", "2", "--samples", "4", "--json", str(out), "--plot", str(tmp_path / "low.png")],
-        check=True,
-        capture_output=True,
-    )
+    args = ["--episodes", "2", "--samples", "4", "--json", str(out), "--plot", str(tmp_path / "low.png")]
+    assert run_dog("evaluate", "--scene", "maze2d-umaze", "--protocol", "d4rl-multi", *args).returncode == 0
     m = json.loads(out.read_text())
     assert m["protocol"] == "d4rl-multi" and len(m["per_episode"]["score"]) == 2
     assert m["diffuser_published"][0] == pytest.approx(128.9)

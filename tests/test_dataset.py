@@ -13,6 +13,7 @@ import gymnasium as gym
 import minari
 import numpy as np
 import pytest
+from cli_runner import run_dog
 from gymnasium.envs.registration import EnvSpec
 from minari.data_collector import EpisodeBuffer
 
@@ -22,10 +23,8 @@ from dog_core.worlds.maze import get_layout
 from dog_core.worlds.maze.datasets import GenerateConfig, generate_stream, summarize
 
 
-def run_cli(*args, env=None, timeout=120):
-    return subprocess.run(
-        [sys.executable, "-m", "dog_core", *args], capture_output=True, text=True, env=env, timeout=timeout
-    )
+def run_cli(*args, env=None):
+    return run_dog(*args, env=env)
 
 
 def test_generate_writes_a_dataset_that_loads_back(minari_root):

@@ -3,20 +3,17 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from cli_runner import run_dog
 
 from dog_core.worlds.maze.scenarios import SCENARIOS, get_scenarios
 from dog_core.worlds.registry import get_world
 
 
-def run_cli(*args, timeout=600):
-    return subprocess.run(
-        [sys.executable, "-m", "dog_core", "evaluate", *args], capture_output=True, text=True, timeout=timeout
-    )
+def run_cli(*args):
+    return run_dog("evaluate", *args)
 
 
 def test_evaluate_writes_json_trajectories_and_plot(tmp_path):

@@ -4,14 +4,13 @@ the closed loop keeps the hopper up, and the CLI refuses bad hopper input in one
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from cli_runner import run_dog
 
 from dog_core.errors import DogError
 from dog_core.evaluation.evaluate import evaluate_scenario, scenario_agent_config
@@ -240,8 +239,8 @@ def test_cli_replan_and_held_dims_are_the_worlds_unless_given_for_all(flags, exp
         assert (cfg.replan_every, tuple(SCENE.state_dims[d] for d in cfg.held_dims)) == (every, held), name
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "dog_core", *args], capture_output=True, text=True, timeout=120)
+def _cli(*args: str):
+    return run_dog(*args)
 
 
 @pytest.mark.parametrize(

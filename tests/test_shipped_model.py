@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 import torch
+from cli_runner import run_dog
 
 from dog_core.data.loader import OfflineDataset
 from dog_core.data.windows import FlatEpisodes, PlannerWindows
@@ -93,7 +94,7 @@ def test_shipped_executor_pushes_towards_waypoints_out_of_its_reach():
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "dog_core", *args], capture_output=True, text=True, timeout=300)
+    return run_dog(*args)
 
 
 def test_sample_cli_writes_plans_in_physical_units(tmp_path):

@@ -4,11 +4,10 @@ scored by each case's own goal."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from dataclasses import replace
 
 import pytest
+from cli_runner import run_dog
 
 from dog_core.errors import DogError
 from dog_core.shapes import parse_shape
@@ -69,12 +68,7 @@ def test_guided_reaches_more_suite_targets_than_unguided():
 def test_the_suite_from_the_command_line(tmp_path):
     out, fig = tmp_path / "suite.json", tmp_path / "failures.png"
     args = ["--suite", "random", "--cases", "1", "--seed", "2", "--max-steps", "20", "--samples", "2"]
-    r = subprocess.run(
-        [sys.executable, "-m", "dog_core", "evaluate", *args, "--json", str(out), "--plot", str(fig)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = run_dog("evaluate", *args, "--json", str(out), "--plot", str(fig))
     assert r.returncode == 0, r.stderr
     report = json.loads(out.read_text())
     assert set(report["families"]) == set(FAMILIES) and len(report["cases"]) == len(FAMILIES)
@@ -82,12 +76,7 @@ def test_the_suite_from_the_command_line(tmp_path):
     assert "| obstacles | 1 |" in r.stdout and fig.stat().st_size > 0
     solid = [c for c in report["cases"] if c["obstacles"]]
     assert all("avoid:" in c["goal_run"] and "margin=0.25,w=20" in c["goal_run"] for c in solid)
-    r = subprocess.run(
-        [sys.executable, "-m", "dog_core", "evaluate", "--scene", "hopper", "--suite", "random"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = run_dog("evaluate", "--scene", "hopper", "--suite", "random")
     assert r.returncode == 2 and r.stderr.strip().startswith("error: --suite is not for hopper")
 
 
@@ -101,10 +90,5 @@ def test_the_suite_from_the_command_line(tmp_path):
     ],
 )
 def test_the_suite_refuses_flags_it_would_ignore(flags, needle):
-    r = subprocess.run(
-        [sys.executable, "-m", "dog_core", "evaluate", "--suite", "random", "--cases", "1", *flags],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = run_dog("evaluate", "--suite", "random", "--cases", "1", *flags)
     assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
