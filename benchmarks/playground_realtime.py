@@ -39,8 +39,9 @@ from viser_client import free_port  # noqa: E402
 from playground.app import Playground, PlaygroundConfig  # noqa: E402
 
 
-def run_preset(session, preset: str, seconds: float) -> dict:
-    """Reset, set the preset, Run for `seconds` of wall time (or until the rollout ends), Pause."""
+def run_preset(session, preset: str, seconds: float, max_steps: int | None = None) -> dict:
+    """Reset, set the preset, Run for `seconds` of wall time (or until the rollout ends, or
+    `max_steps` env steps), Pause."""
     session.reset()
     session.view.preset.value = preset
     session.view._apply_preset()
@@ -58,7 +59,9 @@ def run_preset(session, preset: str, seconds: float) -> dict:
         t0 = time.perf_counter()
         session.run()
         while session.running and time.perf_counter() - t0 < seconds:
-            time.sleep(0.05)
+            if max_steps is not None and session.env_step >= max_steps:
+                break
+            time.sleep(0.02)
         wall = time.perf_counter() - t0
         cpu1 = cpu_seconds()
         session.stop_rollout("paused")
@@ -96,7 +99,9 @@ def cpu_seconds() -> tuple[float, float]:
     return t.user + t.system, children
 
 
-def measure(scene: str, presets: list[str], seconds: float, checkpoint: str | None, page: bool) -> dict:
+def measure(
+    scene: str, presets: list[str], seconds: float, checkpoint: str | None, page: bool, max_steps: int | None = None
+) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         config = PlaygroundConfig(
             port=free_port(), scene=scene, checkpoint=checkpoint, rollouts_dir=str(Path(tmp) / "rollouts")
@@ -123,7 +128,7 @@ def measure(scene: str, presets: list[str], seconds: float, checkpoint: str | No
                 raise SystemExit("error: the page never connected")
             (session,) = app.sessions.values()
             session.worker.wait_idle(120)
-            rows = [run_preset(session, p, seconds) for p in presets]
+            rows = [run_preset(session, p, seconds, max_steps) for p in presets]
             planner = session.shared.planner.meta
             settings = session.settings().describe()
             replan_every = session.agent.config.replan_every
@@ -154,11 +159,16 @@ def main() -> None:
     parser.add_argument("--checkpoint", default=None)
     parser.add_argument("--no-page", action="store_true", help="a browserless client instead of chromium")
     parser.add_argument("--json", default=None)
-    parser.add_argument("--tiny", action="store_true", help="3 s of one preset, no page (the test suite's)")
+    parser.add_argument(
+        "--tiny", action="store_true", help="30 env steps of one preset (at most 60 s), no page (the test suite's)"
+    )
     args = parser.parse_args()
     presets = ["faster"] if args.tiny else args.presets.split(",")
-    seconds = 3.0 if args.tiny else args.seconds
-    result = measure(args.scene, presets, seconds, args.checkpoint, page=not (args.no_page or args.tiny))
+    seconds = 60.0 if args.tiny else args.seconds
+    max_steps = 30 if args.tiny else None  # a step count, not a wall time: a busy machine runs fewer steps a second
+    result = measure(
+        args.scene, presets, seconds, args.checkpoint, page=not (args.no_page or args.tiny), max_steps=max_steps
+    )
     print(
         f"{result['scene']}, {result['settings']}, replan every {result['replan_every']}, "
         f"page {'open' if result['page_open'] else 'closed'}, {seconds:g} s per preset"

@@ -6,7 +6,7 @@ Statistical claims use fixed seeds and margins that a flipped sign or a broken s
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar
 
 import numpy as np
@@ -23,9 +23,10 @@ from dog_core.planning.planner import DiffusionPlanner
 from dog_core.planning.waypoints import position_velocity_pairs, with_path_velocities
 from dog_core.worlds.maze import PointMazeEnv
 from dog_core.worlds.maze.episodes import MazeEpisodes
-from dog_core.worlds.registry import get_scene
+from dog_core.worlds.registry import get_scene, get_world
 
 SCENE = get_scene("maze2d-open")
+WORLD = get_world("maze2d-open")
 FAST = SamplerSettings(samples=48, method="ddim", steps=15, scale=0.1)
 CENTRE = np.array([3.0, 3.0])
 
@@ -126,15 +127,18 @@ def test_non_finite_energies_are_dropped_not_propagated(planner):
 
 
 def test_agent_reaches_a_target_and_accepts_a_new_goal(planner):
+    """With the world's own sampler and agent settings (16 plans): what a user's goal gets. (At half
+    the world's scale, 0.1, the closed loop missed (5, 5) from all three starts with one torch
+    thread and reached it with two: too weak a pull to hold from the float noise.)"""
     env = PointMazeEnv("open")
     executor = load_executor(SCENE.checkpoint_dir)
-    settings = SamplerSettings(samples=16, method="ddim", steps=10, scale=0.1)
+    settings = replace(WORLD.sampler_defaults(), samples=16)
     agent = Agent(
         planner,
         executor,
         parse_goal("reach:x=5,y=5,at=any", planner.state_dims),
         settings,
-        AgentConfig(replan_every=12, max_steps=300),
+        replace(WORLD.agent_defaults(), max_steps=300),
     )
     near = lambda target: lambda s: np.linalg.norm(s[:, :2] - np.array(target), axis=1) < 0.5  # noqa: E731
     out = agent.run(MazeEpisodes(env, np.array([[3.0, 3.0], [1.0, 1.0], [2.0, 4.0]])), seed=0, done_fn=near((5.0, 5.0)))
