@@ -38,16 +38,16 @@ def devices() -> list[torch.device]:
     return [torch.device("cpu")] + ([resolve_device("cuda")] if torch.cuda.is_available() else [])
 
 
-def latency_rows(world, device, replans: int) -> list[dict]:
+def latency_rows(world, device, replans: int, samples: int = 64) -> list[dict]:
     directory = world.scene.playground_checkpoint_dir  # the fast planner, as `bench` is run in the README
     planner = DiffusionPlanner.load(directory, device=device)
     executor = load_executor(directory, device=device)
-    configs = {c.name: c for c in default_configs(64)}
+    configs = {c.name: c for c in default_configs(samples)}
     rows = []
     for name in ("reference", "warm-ddim10"):
         n = max(3, replans // 4) if name == "reference" else replans
         lat = replan_latencies(world, planner, executor, configs[name], n)
-        rows.append({"device": str(device), "sampler": name, "replans": len(lat),
+        rows.append({"device": str(device), "sampler": name, "replans": len(lat), "samples": samples,
                      "p50_ms": float(np.percentile(lat, 50)), "p95_ms": float(np.percentile(lat, 95))})  # fmt: skip
     return rows
 
@@ -100,15 +100,16 @@ def main() -> None:
     parser.add_argument("--tiny", action="store_true", help="a seconds-long smoke run (the test suite's)")
     args = parser.parse_args()
     replans, steps, repeats = (4, 3, 1) if args.tiny else (args.replans, args.train_steps, args.repeats)
+    samples = 8 if args.tiny else 64  # the reference's 64 x the full chain was most of the smoke run
     world = get_world("maze2d-open")
     report: dict = {"torch": torch.__version__, "threads": torch.get_num_threads(), "latency": [], "training": []}
     with tempfile.TemporaryDirectory() as tmp:
         for device in devices():
-            report["latency"] += latency_rows(world, device, replans)
+            report["latency"] += latency_rows(world, device, replans, samples)
             if not args.tiny:
                 report["training"].append(training_row(world, device, steps, Path(tmp)))
     report["batching"] = batching_row(world, devices()[-1], repeats)
-    print("| device | sampler (64 plans x H 64) | replans | p50 ms | p95 ms |\n|---|---|---|---|---|")
+    print(f"| device | sampler ({samples} plans x H 64) | replans | p50 ms | p95 ms |\n|---|---|---|---|---|")
     for r in report["latency"]:
         print(f"| {r['device']} | {r['sampler']} | {r['replans']} | {r['p50_ms']:.0f} | {r['p95_ms']:.0f} |")
     if report["training"]:

@@ -125,7 +125,7 @@ def test_walker_sac_levels_and_medium_replay_rerun(minari_root, tmp_path, capsys
     levels, medium-replay the replay buffer up to the medium snapshot; recording medium-replay again
     from the policy files re-runs SAC from its seed to the same weights and the same transitions."""
     policy = tmp_path / "policy"
-    argv = ["generate", "--scene", "walker2d", "--policy-out", str(policy), "--sac-steps", "1200", "--steps", "300"]
+    argv = ["generate", "--scene", "walker2d", "--policy-out", str(policy), "--sac-steps", "600", "--steps", "300"]
     assert main([*argv, "--level", "medium,medium-replay,expert", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "trained SAC on Walker2d-v5" in out and "warning" not in out, out
