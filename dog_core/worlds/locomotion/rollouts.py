@@ -105,19 +105,12 @@ class EpisodeRunner:
         `other` = (w2, b2, share [max_episode_steps]) mixes in a second affine policy: at step t the
         action is (1 - share[t]) (w obs + b) + share[t] (w2 obs + b2), so a share of 0 or 1 switches
         between the two policies mid-episode."""
-        obs0, _ = self.env.reset(seed=int(seed))
         t_max = self.max_episode_steps
-        noise = None
-        if action_noise > 0:
-            noise = np.random.default_rng([int(seed), 7]).normal(0.0, action_noise, size=(t_max, self.act_dim))
+        noise = self._noise(seed, action_noise)
         if offsets is not None:
             if offsets.shape != (t_max, self.act_dim):
                 raise DogError(f"action offsets must be shaped {(t_max, self.act_dim)}, got {offsets.shape}")
             noise = offsets if noise is None else noise + offsets
-        obs = np.empty((t_max + 1, self.obs_dim))
-        act = np.empty((t_max, self.act_dim), dtype=self.action_dtype)
-        rew = np.empty(t_max)
-        obs[0] = obs0
         if other is not None:
             w2, b2, share = other
             if share.shape != (t_max,):
@@ -125,41 +118,43 @@ class EpisodeRunner:
             keep = 1.0 - share  # a share of exactly 0 or 1 gives one policy's floats exactly
             w = keep[:, None, None] * w[None] + share[:, None, None] * w2[None]  # [T, A, D]: each step's policy
             b = keep[:, None] * b[None] + share[:, None] * b2[None]
-        loop = self._loop_direct if self.direct else self._loop_gym
-        t, terminated = loop(w, b, noise, obs, act, rew)
-        term = np.zeros(t, dtype=bool)
-        trunc = np.zeros(t, dtype=bool)
-        (term if terminated else trunc)[-1] = True
-        return Episode(obs[: t + 1].copy(), act[:t].copy(), rew[:t].copy(), term, trunc, int(seed))
+            return self._episode(seed, noise, lambda t, o: w[t] @ o + b[t])
+        return self._episode(seed, noise, lambda t, o: w @ o + b)
 
     def run_policy(self, act_fn: Callable[[np.ndarray], np.ndarray], seed: int, action_noise: float = 0.0) -> Episode:
         """One episode of a = clip(act_fn(obs) [+ N(0, action_noise)]) from reset seed `seed`: any
-        policy (SAC's actor); `run` is the affine policies' faster path."""
+        policy (SAC's actor)."""
+        noise = self._noise(seed, action_noise)
+        return self._episode(seed, noise, lambda t, o: np.array(act_fn(o), dtype=np.float64))
+
+    def _noise(self, seed: int, action_noise: float) -> np.ndarray | None:
+        if action_noise <= 0:
+            return None
+        return np.random.default_rng([int(seed), 7]).normal(
+            0.0, action_noise, size=(self.max_episode_steps, self.act_dim)
+        )
+
+    def _episode(self, seed: int, noise: np.ndarray | None, action_at: Callable) -> Episode:
+        """Reset with `seed`, then step a = clip(action_at(t, obs) [+ noise[t]]) until the env ends
+        the episode or `max_episode_steps`."""
         obs0, _ = self.env.reset(seed=int(seed))
         t_max = self.max_episode_steps
-        noise = None
-        if action_noise > 0:
-            noise = np.random.default_rng([int(seed), 7]).normal(0.0, action_noise, size=(t_max, self.act_dim))
         obs = np.empty((t_max + 1, self.obs_dim))
         act = np.empty((t_max, self.act_dim), dtype=self.action_dtype)
         rew = np.empty(t_max)
         obs[0] = obs0
         loop = self._loop_direct if self.direct else self._loop_gym
-        t, terminated = loop(None, None, noise, obs, act, rew, act_fn)
+        t, terminated = loop(action_at, noise, obs, act, rew)
         term = np.zeros(t, dtype=bool)
         trunc = np.zeros(t, dtype=bool)
         (term if terminated else trunc)[-1] = True
         return Episode(obs[: t + 1].copy(), act[:t].copy(), rew[:t].copy(), term, trunc, int(seed))
 
-    def _loop_gym(self, w, b, noise, obs, act, rew, act_fn=None) -> tuple[int, bool]:
+    def _loop_gym(self, action_at, noise, obs, act, rew) -> tuple[int, bool]:
         step = self.env.unwrapped.step
         lo, hi = self.action_low, self.action_high
-        per_step = w is not None and w.ndim == 3
         for t in range(len(act)):
-            if act_fn is not None:
-                a = np.array(act_fn(obs[t]), dtype=np.float64)
-            else:
-                a = w[t] @ obs[t] + b[t] if per_step else w @ obs[t] + b
+            a = action_at(t, obs[t])
             if noise is not None:
                 a += noise[t]
             np.clip(a, lo, hi, out=a)
@@ -171,17 +166,13 @@ class EpisodeRunner:
                 return t + 1, True
         return len(act), False
 
-    def _loop_direct(self, w, b, noise, obs, act, rew, act_fn=None) -> tuple[int, bool]:
+    def _loop_direct(self, action_at, noise, obs, act, rew) -> tuple[int, bool]:
         """The env's step arithmetic, in the same order, so the floats come out the same."""
         u, step = self.env.unwrapped, self.direct_step
         model, data, nstep, dt = u.model, u.data, u.frame_skip, u.dt
         lo, hi = self.action_low, self.action_high
-        per_step = w is not None and w.ndim == 3
         for t in range(len(act)):
-            if act_fn is not None:
-                a = np.array(act_fn(obs[t]), dtype=np.float64)
-            else:
-                a = w[t] @ obs[t] + b[t] if per_step else w @ obs[t] + b
+            a = action_at(t, obs[t])
             if noise is not None:
                 a += noise[t]
             np.clip(a, lo, hi, out=a)
