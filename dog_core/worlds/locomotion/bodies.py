@@ -1,4 +1,4 @@
-"""The planar locomotion bodies beside the hopper: gymnasium's HalfCheetah-v5 and Walker2d-v5.
+"""The planar locomotion bodies: gymnasium's Hopper-v5, HalfCheetah-v5 and Walker2d-v5.
 
 Each body's observation is qpos[1:] (the root's height and pitch, then the joint angles) followed
 by qvel (the root's forward, vertical and pitch velocities, then the joints'), so one description,
@@ -46,6 +46,8 @@ class Body:
     """The world's guidance scale (the flat step), for every goal and level."""
     sac: SACConfig | None = None
     """Where set, `generate --policy-out` trains SAC, not ARS (`ars` stays for `--learner ars`)."""
+    levels: tuple[str, ...] = LEVELS
+    """The dataset levels it records (the hopper adds `speeds` and `gaits`)."""
 
     @property
     def z(self) -> int:
@@ -62,7 +64,7 @@ class Body:
 
     @property
     def data(self) -> DataBody:
-        return DataBody(self.name, self.env_id, self.d4rl_random, self.d4rl_expert, LEVELS)
+        return DataBody(self.name, self.env_id, self.d4rl_random, self.d4rl_expert, self.levels)
 
 
 def _dims(joints: tuple[str, ...]) -> tuple[str, ...]:
@@ -123,3 +125,5 @@ WALKER2D = Body(
 when unhealthy; reward = forward speed + 1 alive - 0.001 |a|^2."""
 
 BODIES = {b.name: b for b in (HALFCHEETAH, WALKER2D)}
+"""The bodies served by `LocomotionWorld` itself; the hopper (`hopper_world.HOPPER_BODY`) is a
+`LocomotionWorld` with its own scenarios, data levels and generator."""

@@ -1,5 +1,6 @@
-"""HalfCheetah-v5 and Walker2d-v5 as worlds: planar bodies with ARS-made D4RL-style datasets, their
-speed scenarios and normalised returns (the paper's locomotion table beside the hopper)."""
+"""Planar locomotion bodies as worlds: HalfCheetah-v5 and Walker2d-v5 here, with D4RL-style datasets,
+speed scenarios and normalised returns (the paper's locomotion table); the hopper
+(`hopper_world.py`) is the same world with its own scenarios, levels and generator."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import numpy as np
 from dog_core.errors import DogError
 from dog_core.goals import parse_goal
 from dog_core.planning.agent import AgentConfig, Rollout
+from dog_core.planning.episodes import EpisodeBatch
 from dog_core.planning.guided import SamplerSettings
 from dog_core.worlds.base import ASSETS, DimInfo, DrawSpec, LanguageSheet, NoSuite, Scenario, Scene, no_such
 from dog_core.worlds.locomotion.bodies import BODIES, LEVELS, Body
@@ -64,16 +66,21 @@ class LocomotionWorld(NoSuite):
     """No obstacles on the floor, so no avoid term to add."""
     bench_scenarios = ("faster",)
 
-    def __init__(self, body: Body) -> None:
+    def __init__(self, body: Body, scene: Scene | None = None, reward_goal: Scenario | None = None) -> None:
+        """`scene` and `reward_goal` default to the bodies' shared recipe (`body_scene`) and speed
+        with the body's stay-up guard; the hopper passes its own."""
         from dog_core.worlds.locomotion.rewards import RewardTable
 
         self.body = body
         self.stay_up = body.stay_up
         """The guard its speed goals carry (the playground's stay-up slider weighs it)."""
-        self.scene = body_scene(body)
+        self.scene = body_scene(body) if scene is None else scene
         self.draw = DrawSpec(floor_dims=None, view="hopper")
-        goal = Scenario("rewards", f"maximize:vx ; {body.stay_up}", description="towards speed, kept upright")
-        self.reward_table = RewardTable(body.data, goal, body.paper_scores, body.z)
+        if reward_goal is None:
+            reward_goal = Scenario(
+                "rewards", f"maximize:vx ; {body.stay_up}", description="towards speed, kept upright"
+            )
+        self.reward_table = RewardTable(body.data, reward_goal, body.paper_scores, body.z)
 
     def make_env(self, **kwargs) -> gym.Env:
         return gym.make(self.body.env_id, **kwargs)
@@ -90,18 +97,22 @@ class LocomotionWorld(NoSuite):
         if obstacles:
             raise no_such(self.scene.name, "--obstacle", f"the {self.body.name}'s floor has nothing to place them on")
 
+    def _batch(self, seeds: list[int]) -> EpisodeBatch:
+        """Episodes from these reset seeds (the hopper's step MuJoCo directly)."""
+        return BodyEpisodes(self.body.env_id, seeds)
+
     def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
         if start is not None:
             raise no_such(self.scene.name, "--start", f"every {self.body.name} episode starts from the env's reset")
-        return BodyEpisodes(self.body.env_id, [0]).observe()[0].astype(np.float64)
+        return self._batch([0]).observe()[0].astype(np.float64)
 
     def episodes(
         self, n: int, seed: int, start: tuple[float, ...] | None = None, obstacles: tuple[str, ...] = ()
-    ) -> BodyEpisodes:
+    ) -> EpisodeBatch:
         if start is not None:
             self.start_state(start)
         self._no_obstacles(obstacles)
-        return BodyEpisodes(self.body.env_id, [seed * 1000 + e for e in range(n)])
+        return self._batch([seed * 1000 + e for e in range(n)])
 
     def scenarios(self) -> dict[str, Scenario]:
         return body_scenarios(self.body)
@@ -110,15 +121,19 @@ class LocomotionWorld(NoSuite):
         self._no_obstacles(obstacles)
         parse_goal(goal_spec, self.scene.state_dims)
 
-    def metrics(self, scenario: Scenario, rollout: Rollout, batch: BodyEpisodes) -> dict:
+    def metrics(self, scenario: Scenario, rollout: Rollout, batch) -> dict:
         b = self.body
         per_episode = episode_metrics(rollout, batch.x() - batch.x0, b.dt, b.z, b.refs)
-        return {**summarize(per_episode), "vx_step_mean": float(np.nanmean(rollout.states[..., b.vx]))}
+        return {
+            **summarize(per_episode),
+            "height_step_std": float(np.nanstd(rollout.states[..., b.z])),  # over every executed step
+            "vx_step_mean": float(np.nanmean(rollout.states[..., b.vx])),
+        }
 
     def summary_line(self, m: dict) -> str:
         return (
-            f"speed {m['speed_mean']:.2f} +- {m['speed_std']:.2f} m/s  height {m['height_mean']:.3f} m  "
-            f"return {m['normalized_return_mean']:.1f}  falls {100 * m['fall_rate']:.0f}%"
+            f"speed {m['speed_mean']:.2f} +- {m['speed_std']:.2f} m/s  height {m['height_mean']:.3f} "
+            f"+- {m['height_std']:.3f} m  return {m['normalized_return_mean']:.1f}  falls {100 * m['fall_rate']:.0f}%"
         )
 
     def plot(self, results: list, path: str) -> None:

@@ -1,22 +1,24 @@
-"""Gymnasium's Hopper-v5 as a world: the one-legged robot, its ARS-made datasets, its speed and
-height scenarios and the D4RL-style reward table."""
+"""Gymnasium's Hopper-v5 as a world: a `LocomotionWorld` with the hopper's own scene (trained on the
+`speeds` data), its speed and height scenarios, its extra data levels and the ARS generator with
+the tall gait."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-import gymnasium as gym
-import numpy as np
-
 from dog_core.errors import DogError
-from dog_core.goals import parse_goal
-from dog_core.planning.agent import AgentConfig, Rollout
-from dog_core.planning.guided import SamplerSettings
-from dog_core.worlds.base import DrawSpec, NoSuite, Scenario, Scene, no_such
-from dog_core.worlds.locomotion.env import ACTION_DIMS, STATE_DIMS, VX, Z
+from dog_core.planning.agent import AgentConfig
+from dog_core.worlds.base import Scenario, Scene, no_such
+from dog_core.worlds.locomotion.ars import ARSConfig
+from dog_core.worlds.locomotion.bodies import Body
+from dog_core.worlds.locomotion.body_world import LocomotionWorld
+from dog_core.worlds.locomotion.datasets import D4RL_REF_MAX_SCORE, D4RL_REF_MIN_SCORE
+from dog_core.worlds.locomotion.datasets import LEVELS as HOPPER_LEVELS
+from dog_core.worlds.locomotion.env import ACTION_DIMS, STATE_DIMS, VX
 from dog_core.worlds.locomotion.episodes import HopperEpisodes
-from dog_core.worlds.locomotion.metrics import episode_metrics, plot_hopper, summarize
+from dog_core.worlds.locomotion.language import TASK
+from dog_core.worlds.locomotion.rewards import PAPER_SCORES, REWARD_GOAL
 from dog_core.worlds.locomotion.scenarios import HOPPER_SCENARIOS, STAY_UP
 
 ENV_ID = "Hopper-v5"
@@ -48,31 +50,32 @@ is left out of the kinematic residuals: its velocity often hits the env's +-10 c
 data break p' - p = mean v dt there (docs/hopper.md)."""
 
 
-class HopperWorld(NoSuite):
+HOPPER_BODY = Body(
+    name="hopper",
+    env_id=ENV_ID,
+    state_dims=STATE_DIMS,
+    action_dims=ACTION_DIMS,
+    dt=0.008,
+    d4rl_random=D4RL_REF_MIN_SCORE,
+    d4rl_expert=D4RL_REF_MAX_SCORE,
+    ars=ARSConfig(),
+    stay_up=STAY_UP,
+    task=TASK,
+    paper_scores=PAPER_SCORES,
+    plan_horizon=HOPPER.plan_horizon,
+    guide_scale=0.1,
+    levels=HOPPER_LEVELS,
+)
+"""The hopper as a body: its dims, D4RL reference returns, ARS settings (`ARSConfig`'s defaults are
+the hopper's) and stay-up guard."""
+
+
+class HopperWorld(LocomotionWorld):
     """Hopper-v5: every episode starts standing (the env's reset, episode e of seed s from reset
     seed 1000 s + e) and ends when it falls (the env's own health test) or after max_steps."""
 
     def __init__(self) -> None:
-        from dog_core.worlds.locomotion.rewards import hopper_reward_table
-
-        self.scene = HOPPER
-        self.draw = DrawSpec(floor_dims=None, view="hopper")
-        self.reward_table = hopper_reward_table()
-
-    obstacle_avoid = ""
-    """No obstacles on the hopper's floor, so no avoid term to add."""
-    stay_up = STAY_UP
-    """The guard its speed goals carry (the playground's stay-up slider weighs it)."""
-    bench_scenarios = ("faster",)
-    """The scenarios `bench` times (the first) and scores (those with a success test)."""
-
-    def make_env(self, **kwargs) -> gym.Env:
-        return gym.make(ENV_ID, **kwargs)
-
-    def sampler_defaults(self) -> SamplerSettings:
-        """The paper's flat guidance step at 0.1, 5 DDIM steps: half a replan's cost, replanning
-        twice as often (docs/goals.md, "One sampler for every goal")."""
-        return SamplerSettings(samples=8, method="ddim", steps=5, scale=0.1)
+        super().__init__(HOPPER_BODY, scene=HOPPER, reward_goal=REWARD_GOAL)
 
     def agent_defaults(self) -> AgentConfig:
         """Replan every 2 steps, cold, the waypoint 3 plan steps ahead with the plan's own
@@ -82,74 +85,28 @@ class HopperWorld(NoSuite):
             replan_every=2, max_steps=1000, warm_start=False, path_velocity=0.0, lookahead=3, held_dims=(VX,)
         )
 
-    def start_state(self, start: tuple[float, ...] | None) -> np.ndarray:
-        if start is not None:
-            raise no_such(self.scene.name, "--start", "every hopper episode starts standing, from the env's reset")
-        return HopperEpisodes(self.make_env(), [0]).observe()[0].astype(np.float64)
-
-    def episodes(
-        self, n: int, seed: int, start: tuple[float, ...] | None = None, obstacles: tuple[str, ...] = ()
-    ) -> HopperEpisodes:
-        if start is not None:
-            self.start_state(start)
-        if obstacles:
-            raise no_such(self.scene.name, "--obstacle", "the hopper's floor has nothing to place obstacles on")
-        return HopperEpisodes(self.make_env(), [seed * 1000 + e for e in range(n)])
+    def _batch(self, seeds: list[int]) -> HopperEpisodes:
+        return HopperEpisodes(self.make_env(), seeds)
 
     def scenarios(self) -> dict[str, Scenario]:
         return HOPPER_SCENARIOS
-
-    def check_goal(self, goal_spec: str, obstacles: tuple[str, ...]) -> None:
-        if obstacles:
-            raise no_such(self.scene.name, "--obstacle", "the hopper's floor has nothing to place obstacles on")
-        parse_goal(goal_spec, self.scene.state_dims)
-
-    def metrics(self, scenario: Scenario, rollout: Rollout, batch: HopperEpisodes) -> dict:
-        per_episode = episode_metrics(rollout, batch.x() - batch.x0, self.scene.dt, Z)
-        return {
-            **summarize(per_episode),
-            "height_step_std": float(np.nanstd(rollout.states[..., Z])),  # over every executed step
-            "vx_step_mean": float(np.nanmean(rollout.states[..., VX])),
-        }
-
-    def summary_line(self, m: dict) -> str:
-        return (
-            f"speed {m['speed_mean']:.2f} +- {m['speed_std']:.2f} m/s  height {m['height_mean']:.3f} "
-            f"+- {m['height_std']:.3f} m  return {m['normalized_return_mean']:.1f}  falls {100 * m['fall_rate']:.0f}%"
-        )
-
-    def plot(self, results: list, path: str) -> None:
-        plot_hopper(results, path)
-
-    def recorder(
-        self, path: str | Path, checkpoint: str, recording_name: str, trail_every: int = 1, obstacles=(), blueprint=True
-    ):
-        from dog_core.recording import scene_recorder
-        from dog_core.worlds.locomotion.recording import HopperRecordingView
-
-        view = HopperRecordingView(self.make_env().unwrapped.model, self.scene.dt)
-        return scene_recorder(path, self.scene, view, checkpoint, recording_name, obstacles, blueprint)
 
     def language(self):
         from dog_core.worlds.locomotion.language import hopper_sheet
 
         return hopper_sheet()
 
-    def pd_controller(self) -> None:
-        return None
+    def policy_dir(self) -> Path:
+        from dog_core.worlds.locomotion.datasets import DEFAULT_POLICY_DIR
 
-    def generate_command(self, dataset_id: str) -> str | None:
-        from dog_core.worlds.locomotion.datasets import level_of
-
-        level = level_of(dataset_id)
-        return None if level is None else f"python -m dog_core generate --scene hopper --level {level}"
+        return Path(DEFAULT_POLICY_DIR)
 
     def generate(self, config, progress: bool) -> None:
         """Train (--policy-out) or load (--policy) the ARS behaviour policy, then record the levels."""
         from dog_core.data.minari_writer import check_dataset_id_free
         from dog_core.worlds.locomotion.ars import ARSConfig
         from dog_core.worlds.locomotion.behaviour import load_behaviour, train_behaviour
-        from dog_core.worlds.locomotion.datasets import DEFAULT_POLICY_DIR, GenerateLevelsConfig, parse_levels
+        from dog_core.worlds.locomotion.datasets import GenerateLevelsConfig, parse_levels
         from dog_core.worlds.locomotion.datasets import generate as generate_levels
         from dog_core.worlds.locomotion.gaits import TallGaitConfig, train_tall_gait
 
@@ -189,7 +146,7 @@ class HopperWorld(NoSuite):
             print(f"fine-tuned the expert into the tall gait in {tall['wall_s']:.0f} s: {tall['gaits']['tall']}")
             behaviour = load_behaviour(config.policy_out)
         else:
-            behaviour = load_behaviour(config.policy or DEFAULT_POLICY_DIR)
+            behaviour = load_behaviour(config.policy or self.policy_dir())
         for role, meta in (("expert", behaviour.expert_meta), ("medium", behaviour.medium_meta)):
             ev = meta["evaluation"]
             print(

@@ -14,7 +14,7 @@ from dog_core.errors import DogError
 from dog_core.planning.agent import AgentConfig, Rollout
 from dog_core.planning.guided import SamplerSettings
 from dog_core.worlds.base import ASSETS, Scenario
-from dog_core.worlds.locomotion.datasets import HOPPER_DATA, DataBody, dataset_id_for
+from dog_core.worlds.locomotion.datasets import DataBody, dataset_id_for
 from dog_core.worlds.locomotion.metrics import episode_metrics, normalized_return, summarize
 
 LEVELS = ("medium", "medium-replay", "medium-expert")
@@ -153,9 +153,3 @@ class RewardTable:
                 f"{100 * m['fall_rate']:3.0f}%)  paper BC {paper_bc:.1f} DOG {paper_dog:.1f}  ({row['seconds']:.0f} s)"
             )
         return report
-
-
-def hopper_reward_table() -> RewardTable:
-    from dog_core.worlds.locomotion.env import Z
-
-    return RewardTable(HOPPER_DATA, REWARD_GOAL, PAPER_SCORES, Z)
