@@ -96,11 +96,6 @@ class HopperWorld(LocomotionWorld):
 
         return hopper_sheet()
 
-    def policy_dir(self) -> Path:
-        from dog_core.worlds.locomotion.datasets import DEFAULT_POLICY_DIR
-
-        return Path(DEFAULT_POLICY_DIR)
-
     def generate(self, config, progress: bool) -> None:
         """Train (--policy-out) or load (--policy) the ARS behaviour policy, then record the levels."""
         from dog_core.data.minari_writer import check_dataset_id_free
