@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dog_core.cli import main
+from dog_core.cli import main, parse
 from dog_core.errors import DogError
 from dog_core.planning.agent import Rollout
 from dog_core.worlds.door.env import GAP, HINGE, STATE_DIMS, door_reward, make_door_env
@@ -116,7 +116,14 @@ def test_goals_the_door_cannot_meet_are_refused():
         (["evaluate", "--scene", "door", "--goal", "partial:hinge=1.8", "--episodes", "1"], "hinge turns from 0"),
         (["evaluate", "--scene", "door", "--goal", "maximize:knob", "--episodes", "1"], "names state dim 'knob'"),
         (["evaluate", "--scene", "door", "--start", "1", "2", "--episodes", "1"], "--start is not for door"),
-        (["generate", "--scene", "door", "--level", "medium"], "--level is not for door"),
+        (
+            ["generate", "--scene", "door", "--level", "medium"],
+            "--level medium: the door's levels are planner, executor",
+        ),
+        (
+            ["generate", "--scene", "door", "--level", "all", "--dataset-id", "x/door-v0"],
+            "--dataset-id names one dataset",
+        ),
     ],
 )
 def test_bad_door_input_is_one_line_exit_2(argv, says, capsys):
@@ -128,7 +135,27 @@ def test_bad_door_input_is_one_line_exit_2(argv, says, capsys):
 def test_a_missing_door_dataset_names_the_command_that_makes_it(minari_root, capsys, tmp_path):
     assert main(["train", "--scene", "door", "--out", str(tmp_path / "m"), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "python -m dog_core generate --scene door" in err and "\n" not in err.strip()
+    assert "python -m dog_core generate --scene door --level planner" in err and "\n" not in err.strip()
+    assert main(["train", "--scene", "door", "--executor-only", "--out", str(tmp_path / "m"), "--quiet"]) == 2
+    assert "python -m dog_core generate --scene door --level executor" in capsys.readouterr().err
+
+
+def test_the_door_executor_trains_on_its_own_noisier_data_unless_told_otherwise():
+    from dog_core.commands.train import executor_dataset_id
+    from dog_core.worlds.door.datasets import LEVELS
+
+    def resolved(*flags):
+        args = parse(["train", "--scene", "door", "--out", "x", *flags])
+        return executor_dataset_id(
+            args, get_world("door").scene, args.dataset_id or get_world("door").scene.default_dataset_id
+        )
+
+    assert LEVELS["executor"][1] > LEVELS["planner"][1]
+    assert resolved() == LEVELS["executor"][0] != get_world("door").scene.default_dataset_id
+    assert resolved("--dataset-id", "D4RL/door/human-v2") == "D4RL/door/human-v2"  # other data: both nets on it
+    assert resolved("--executor-dataset-id", "a/b-v0") == "a/b-v0"
+    maze = parse(["train", "--out", "x"])
+    assert executor_dataset_id(maze, get_world("maze2d-open").scene, "dog/maze2d-open-v0") == "dog/maze2d-open-v0"
 
 
 def test_official_layout_door_datasets_load(minari_root):

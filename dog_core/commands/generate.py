@@ -20,12 +20,12 @@ class Generate(SceneFlags):
     dataset_id: str | None = None
     """Minari dataset id (default: the scene's, e.g. dog/maze2d-open-v0)"""
     action_noise: float | None = None
-    """action noise std (default: mazes 0.5, hopper, halfcheetah, walker2d 0, door 0.02)"""
+    """action noise std (default: mazes 0.5, hopper, halfcheetah, walker2d 0, door 0.02 and its executor's data 0.1)"""
     episode_steps: int | None = None
     """mazes: the episode length the stream is cut into (default 1000)"""
     level: str | None = None
-    """hopper, halfcheetah, walker2d: medium, medium-replay, expert, medium-expert (hopper: also speeds, gaits),
-    a comma list, or all (default all)"""
+    """hopper, halfcheetah, walker2d: medium, medium-replay, expert, medium-expert (hopper: also speeds, gaits);
+    door: planner, executor; a comma list, or all (default all)"""
     policy: str | None = None
     """hopper, halfcheetah, walker2d: behaviour policy dir to record (default assets/policies/SCENE)"""
     policy_out: str | None = None

@@ -23,6 +23,9 @@ class Train(SceneFlags, DeviceFlags):
     """checkpoint directory (required; resumes if it holds a run)"""
     dataset_id: str | None = None
     """Minari dataset id, or ids joined by commas for their union (default: the scene's)"""
+    executor_dataset_id: str | None = None
+    """the executor's dataset, the same way (default: the scene's executor data where it records one
+    and --dataset-id is not given, else the planner's)"""
     horizon: int | None = None
     """plan steps (default: the scene's)"""
     stride: int | None = None
@@ -78,6 +81,16 @@ def configs(args: Train):
     return scene, dataset_id, planner_cfg, executor_cfg, replace(bc_cfg, loop=replace(bc_cfg.loop, **e_loop))
 
 
+def executor_dataset_id(args: Train, scene, dataset_id: str) -> str:
+    """The executor's data: `--executor-dataset-id`, else the scene's own executor data unless
+    `--dataset-id` named other data, else the planner's."""
+    if args.executor_dataset_id:
+        return args.executor_dataset_id
+    if args.dataset_id is None and scene.executor_dataset_id:
+        return scene.executor_dataset_id
+    return dataset_id
+
+
 def run(args: Train) -> int:
     from dog_core.training.distributed import Placement
 
@@ -98,18 +111,29 @@ def _train(args: Train, scene, dataset_id, planner_cfg, executor_cfg, bc_cfg, pl
     from dog_core.training.train import train_bc, train_executor, train_planner
 
     say = print if placement.is_main else (lambda *a, **k: None)
-    dataset = union_of([load_dataset(i.strip()) for i in dataset_id.split(",") if i.strip()])
     where = f" on {placement.device}" + (f" x {placement.world_size} processes" if placement.distributed else "")
-    say(
-        f"dataset {dataset.dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps -> {args.out}{where}"
-    )
-    jobs = [("planner", train_planner, planner_cfg), ("executor", train_executor, executor_cfg)]
+    loaded: dict[str, object] = {}
+
+    def data(ids: str):
+        if ids not in loaded:
+            loaded[ids] = dataset = union_of([load_dataset(i.strip()) for i in ids.split(",") if i.strip()])
+            say(
+                f"dataset {dataset.dataset_id!r}: {dataset.num_episodes} episodes, {dataset.num_steps} steps "
+                f"-> {args.out}{where}"
+            )
+        return loaded[ids]
+
+    executor_ids = executor_dataset_id(args, scene, dataset_id)
+    jobs = [
+        ("planner", train_planner, planner_cfg, dataset_id),
+        ("executor", train_executor, executor_cfg, executor_ids),
+    ]
     if args.baseline:
-        jobs = [("bc", train_bc, bc_cfg)]
-    for name, train, cfg in jobs:
+        jobs = [("bc", train_bc, bc_cfg, dataset_id)]
+    for name, train, cfg, ids in jobs:
         if (name == "planner" and args.executor_only) or (name == "executor" and args.planner_only):
             continue
-        r = train(scene, dataset, cfg, args.out, progress=not args.quiet, placement=placement)
+        r = train(scene, data(ids), cfg, args.out, progress=not args.quiet, placement=placement)
         tail = r.losses[-100:]
         say(
             f"{name}: {r.steps} steps (resumed from {r.resumed_from}), {r.seconds:.0f} s, "

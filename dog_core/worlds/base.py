@@ -40,6 +40,10 @@ class Scene:
     action_dims: tuple[str, ...]
     max_episode_steps: int
     default_dataset_id: str
+    executor_dataset_id: str | None = None
+    """The executor's own dataset, where the world records one; None: the planner's. An inverse
+    dynamics model learns from data whose actions vary given the states, which a near-deterministic
+    scripted policy's do not (the door's: the same behaviours recorded with more action noise)."""
     dt: float = 0.01
     """Seconds per env step (MuJoCo timestep x frame skip)."""
     plan_horizon: int = 64

@@ -36,6 +36,12 @@ from dog_core.worlds.door.expert_kinematics import BEHAVIOURS, sample_plan
 
 EPISODE_STEPS = 200
 
+LEVELS = {"planner": ("dog/door-scripted-v0", 0.02), "executor": ("dog/door-scripted-noisy-v0", 0.1)}
+"""`generate --scene door --level L`: (dataset id, action noise std) of the planner's data and the
+executor's. The executor's is the same behaviours from the same resets with five times the noise:
+at 0.02 the scripted actions are nearly a function of the state, and an inverse dynamics model
+fitted to them follows the policy's habits rather than the waypoint (docs/door.md)."""
+
 
 @dataclass(frozen=True)
 class DoorGenerateConfig:
@@ -45,12 +51,12 @@ class DoorGenerateConfig:
     """Env steps in all (1500 episodes of 200)."""
     seed: int = 0
     """Seeds the episodes' reset states, their behaviours and the action noise."""
-    action_noise: float = 0.02
+    action_noise: float = LEVELS["planner"][1]
     """Std of Gaussian noise added to the scripted actions (in the [-1, 1] action units), on top of
     the controller's own variability (its rates, grasp points, timing and OU noise on its targets)."""
     workers: int = field(default_factory=lambda: max(1, min(os.cpu_count() or 1, 8)))
     """Recording processes: the CPU count, at most 8."""
-    dataset_id: str = "dog/door-scripted-v0"
+    dataset_id: str = LEVELS["planner"][0]
 
     def __post_init__(self) -> None:
         if self.steps < EPISODE_STEPS:

@@ -13,6 +13,7 @@ from dog_core.goals.terms import Bound
 from dog_core.planning.agent import AgentConfig, Rollout
 from dog_core.planning.guided import SamplerSettings
 from dog_core.worlds.base import DrawSpec, NoSuite, Scenario, Scene, no_such
+from dog_core.worlds.door.datasets import LEVELS
 from dog_core.worlds.door.env import ACTION_DIMS, ENV_ID, HINGE_MAX, STATE_DIMS, make_door_env
 from dog_core.worlds.door.episodes import DoorEpisodes
 from dog_core.worlds.door.metrics import door_line, door_metrics, plot_door
@@ -25,7 +26,8 @@ DOOR = Scene(
     state_dims=STATE_DIMS,
     action_dims=ACTION_DIMS,
     max_episode_steps=200,
-    default_dataset_id="dog/door-scripted-v0",
+    default_dataset_id=LEVELS["planner"][0],
+    executor_dataset_id=LEVELS["executor"][0],
     dt=0.01,
     plan_horizon=32,
     plan_stride=4,
@@ -42,7 +44,7 @@ velocities, so the planner gets no kinematic residuals; it predicts x0 on a 100-
 as the hopper's does. Episodes run all 200 steps (D4RL's door protocol): the door's goals are
 states to reach and hold, so an arrival does not end one."""
 
-GENERIC_FLAGS = ("steps", "seed", "dataset_id", "action_noise", "workers")
+GENERIC_FLAGS = ("steps", "seed", "dataset_id", "action_noise", "workers", "level")
 """The `generate` flags the door takes; the others belong to other worlds."""
 
 
@@ -128,7 +130,10 @@ class DoorWorld(NoSuite):
         return None
 
     def generate_command(self, dataset_id: str) -> str | None:
-        return "python -m dog_core generate --scene door" if dataset_id == DOOR.default_dataset_id else None
+        for level, (level_id, _) in LEVELS.items():
+            if dataset_id == level_id:
+                return f"python -m dog_core generate --scene door --level {level}"
+        return None
 
     def generate(self, config, progress: bool) -> None:
         """Record the scripted behaviour policy's episodes (`dog_core/worlds/door/datasets.py`)."""
@@ -139,16 +144,25 @@ class DoorWorld(NoSuite):
         for flag, value in vars(config).items():
             if flag not in (*GENERIC_FLAGS, "scene", "quiet") and value not in (None, False):
                 raise no_such(self.scene.name, f"--{flag.replace('_', '-')}", "it is another world's flag")
+        level = config.level or ("planner" if config.dataset_id else "all")  # a named dataset: the planner's kind
+        levels = list(LEVELS) if level == "all" else [x.strip() for x in level.split(",")]
+        unknown = [x for x in levels if x not in LEVELS]
+        if unknown:
+            raise DogError(f"--level {', '.join(unknown)}: the door's levels are {', '.join(LEVELS)} or all")
+        if config.dataset_id and len(levels) > 1:
+            raise DogError("--dataset-id names one dataset: give it with one --level (planner or executor)")
         defaults = DoorGenerateConfig()
-        cfg = DoorGenerateConfig(
-            steps=defaults.steps if config.steps is None else config.steps,
-            seed=config.seed,
-            action_noise=defaults.action_noise if config.action_noise is None else config.action_noise,
-            workers=defaults.workers if config.workers is None else config.workers,
-            dataset_id=config.dataset_id or DOOR.default_dataset_id,
-        )
-        report = generate(cfg, progress=progress)
-        print(f"wrote dataset {report}")
+        for level in levels:
+            level_id, noise = LEVELS[level]
+            cfg = DoorGenerateConfig(
+                steps=defaults.steps if config.steps is None else config.steps,
+                seed=config.seed,
+                action_noise=noise if config.action_noise is None else config.action_noise,
+                workers=defaults.workers if config.workers is None else config.workers,
+                dataset_id=config.dataset_id or level_id,
+            )
+            report = generate(cfg, progress=progress)
+            print(f"wrote dataset {report}")
 
 
 def worlds() -> list[DoorWorld]:
