@@ -142,3 +142,13 @@ def test_many_tabs_tiny_serves_both_modes_and_batches(tmp_path):
         assert not row["lost_connections"] and row["rss_peak_mb"] > 0
     # two tabs replanning together: no more network calls than the replans the batcher served
     assert 0 < batched["network_calls"] <= batched["batched_requests"], batched["served"]
+
+
+def test_door_replay_tiny_replays_the_scripted_reach_through_the_shipped_executor(tmp_path):
+    out = tmp_path / "replay.json"
+    proc = _run_tiny("door_replay.py", out)
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["waypoint"] for r in rows] == ["plan grid", "next state"] and "| plan grid |" in proc.stdout
+    for r in rows:
+        # the first 40 steps are the reach towards the lever: measured 0.02-0.03 rad off the recording
+        assert r["episodes"] == 2 and r["steps"] == 40 and 0.0 < r["joint_error"] < 0.08, r
