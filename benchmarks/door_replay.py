@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from dog_core.models.executor import load_executor
-from dog_core.worlds.door.datasets import LEVELS, DoorGenerateConfig, record_episode
+from dog_core.worlds.door.datasets import LEVELS, DoorGenerateConfig, episode_seeds, record_episode
 from dog_core.worlds.door.env import HINGE, OPEN_AT, make_door_env
 from dog_core.worlds.door.episodes import DoorEpisodes
 from dog_core.worlds.registry import get_world
@@ -30,10 +30,8 @@ MODES = ("plan grid", "next state")
 
 def open_episodes(n: int, steps: int) -> list[dict]:
     """The first n `open` episodes of the planner's data (its generator's seeds), `steps` long."""
-    config = DoorGenerateConfig()
-    seeds = np.random.default_rng(config.seed).integers(0, 2**31 - 1, size=config.steps // 200)
     out = []
-    for seed in seeds:
+    for seed in episode_seeds(DoorGenerateConfig()):
         ep = record_episode(int(seed), LEVELS["planner"][1])
         if ep["behaviour"] == "open":
             ep["observations"] = ep["observations"][: steps + 1]

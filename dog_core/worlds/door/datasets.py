@@ -91,6 +91,11 @@ def record_episode(seed: int, action_noise: float) -> dict:
     return {"seed": seed, "behaviour": plan["kind"], "observations": obs, "actions": act, "rewards": rew}
 
 
+def episode_seeds(config: DoorGenerateConfig) -> np.ndarray:
+    """The reset seed of each episode `config` records, in order (a seed names the same data later)."""
+    return np.random.default_rng(config.seed).integers(0, 2**31 - 1, size=config.steps // EPISODE_STEPS)
+
+
 def _job(args: tuple[int, float]) -> dict:
     return record_episode(*args)
 
@@ -103,8 +108,8 @@ def generate(config: DoorGenerateConfig, progress: bool = True) -> str:
     from dog_core.data.minari_writer import check_dataset_id_free, create_dataset_or_nothing
 
     check_dataset_id_free(config.dataset_id)
-    n = config.steps // EPISODE_STEPS
-    seeds = np.random.default_rng(config.seed).integers(0, 2**31 - 1, size=n)
+    seeds = episode_seeds(config)
+    n = len(seeds)
     jobs = [(int(s), config.action_noise) for s in seeds]
     t0 = time.time()
     episodes: list[dict] = []
