@@ -152,3 +152,15 @@ def test_door_replay_tiny_replays_the_scripted_reach_through_the_shipped_executo
     for r in rows:
         # the first 40 steps are the reach towards the lever: measured 0.02-0.03 rad off the recording
         assert r["episodes"] == 2 and r["steps"] == 40 and 0.0 < r["joint_error"] < 0.08, r
+
+
+def test_door_tracking_tiny_compares_each_replans_plan_with_the_executed_hinge(tmp_path):
+    out = tmp_path / "tracking.json"
+    proc = _run_tiny("door_tracking.py", out)
+    runs = json.loads(out.read_text())["runs"]
+    assert [r["scale"] for r in runs] == [0.1, 0.0] and "| 0.1 | 32 |" in proc.stdout
+    for run in runs:
+        assert [r["step"] for r in run["rows"]] == [0, 32], run
+        for r in run["rows"]:
+            # the first 64 steps are the reach towards the lever: the door stays shut in plan and rollout
+            assert abs(r["planned_ahead"]) < 0.2 and 0.0 <= r["executed_ahead"] < 0.1 and 0.0 <= r["gap"] < 0.2, r

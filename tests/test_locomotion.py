@@ -141,6 +141,24 @@ def test_walker_sac_levels_and_medium_replay_rerun(minari_root, tmp_path, capsys
     assert a.num_steps == b.num_steps and np.array_equal(np.concatenate(a.actions), np.concatenate(b.actions))
 
 
+def test_sac_stopped_by_ctrl_c_keeps_its_evaluated_snapshots():
+    """A long SAC run stopped with Ctrl-C keeps every snapshot evaluated so far, says how far it
+    trained, and cuts the replay buffer there."""
+    from dog_core.worlds.locomotion.sac import SACConfig, train_sac
+
+    config = SACConfig(total_steps=800, learning_starts=400, eval_every=200, eval_episodes=1, max_episode_steps=50)
+    seen = []
+
+    def stop_at_second(entry: dict) -> None:
+        seen.append(entry["env_steps"])
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    result = train_sac(config, [0], progress=False, on_eval=stop_at_second)
+    assert [s.step for s in result.snapshots] == [200, 400] and result.env_steps == 400
+    assert sum(e.steps for e in result.replay) == 400
+
+
 def test_official_style_ids_load(minari_root):
     """Local copies of Minari's `mujoco/halfcheetah/*` and `mujoco/walker2d/*` read through the loader."""
     for name, official in (("halfcheetah", "mujoco/halfcheetah/medium-v0"), ("walker2d", "mujoco/walker2d/expert-v0")):

@@ -58,7 +58,8 @@ class Behaviour:
         """What the policies are, for a dataset's description."""
         c = self.training["config"]
         if self.is_sac:
-            return f"stable-baselines3 SAC (256x256 MLP actor) trained on {c['env_id']} (seed {c['seed']}, {c['total_steps']:,} env steps)"
+            steps = self.training.get("env_steps", c["total_steps"])
+            return f"stable-baselines3 SAC (256x256 MLP actor) trained on {c['env_id']} (seed {c['seed']}, {steps:,} env steps)"
         return (
             f"ARS V2-t linear policy trained on {c['env_id']} (seed {c['seed']}, {c['directions']} directions, "
             f"top {c['top_directions']}, step {c['step_size']}, noise {c['noise']})"
@@ -245,9 +246,9 @@ def train_sac_behaviour(
     training = {
         "algorithm": "sac",
         "config": sac_config_dict(config),
-        "env_steps": config.total_steps,
+        "env_steps": result.env_steps,
         "wall_s": result.wall_s,
-        "steps_per_s": config.total_steps / result.wall_s if result.wall_s > 0 else None,
+        "steps_per_s": result.env_steps / result.wall_s if result.wall_s > 0 else None,
         "expert_iteration": best.step,
         "medium_iteration": medium.step,
         "medium_target_return": target,

@@ -138,6 +138,9 @@ class SACResult:
     replay: list[Episode]
     """The replay buffer's transitions as episodes (the last one cut where training stopped)."""
     wall_s: float
+    env_steps: int
+    """Env steps trained: the config's, or the last snapshot's when Ctrl-C stopped the run early
+    (the replay buffer is cut there too; a re-run from the seed repeats every step before it)."""
 
     @property
     def best(self) -> SACSnapshot:
@@ -239,14 +242,22 @@ def train_sac(
             return True
 
     t0 = time.perf_counter()
+    stopped = False
     try:
         model.learn(total_timesteps=total, callback=Evaluate())
+    except KeyboardInterrupt:
+        if stop_at_step is not None or not snapshots:
+            raise
+        stopped = True  # Ctrl-C: keep the evaluated snapshots (a long run stopped when its time is up)
     finally:
         pool.close()
         bar.close()
-    replay = replay_episodes(model.replay_buffer, total)
+    steps = snapshots[-1].step if stopped else total
+    if stopped:
+        tqdm.write(f"  SAC stopped by Ctrl-C: keeping the {len(snapshots)} snapshots up to step {steps:,}")
+    replay = replay_episodes(model.replay_buffer, steps)
     env.close()
-    return SACResult(snapshots, curve, replay, time.perf_counter() - t0)
+    return SACResult(snapshots, curve, replay, time.perf_counter() - t0, steps)
 
 
 def sac_config_dict(config: SACConfig) -> dict:
