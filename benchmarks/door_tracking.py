@@ -59,7 +59,7 @@ def tracking(world, planner, executor, scenario, episodes: int, seed: int, scale
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", default="open-to-0.8")
+    parser.add_argument("--scenario", default="open-to-0.8", choices=sorted(get_world("door").scenarios()))
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument("--seed", type=int, default=3)
     parser.add_argument("--scale", type=float, action="append", help="guidance scales (default: the world's, then 0)")
