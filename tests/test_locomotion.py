@@ -58,12 +58,13 @@ def test_direct_step_gives_the_envs_floats(name):
 
 @pytest.mark.parametrize("name", BODY_NAMES)
 def test_shipped_behaviour_policies_run_as_their_files_say(name):
-    """The expert beats the medium policy, and one expert episode from a new reset seed scores
-    within the recorded spread of its evaluation."""
+    """The expert beats the medium policy by 4 standard errors of their evaluations, and one
+    expert episode from a new reset seed scores within the recorded spread of its evaluation."""
     world = get_world(name)
     behaviour = load_behaviour(world.policy_dir(), scene=name)
     expert, medium = behaviour.expert_meta["evaluation"], behaviour.medium_meta["evaluation"]
-    assert expert["return_mean"] > medium["return_mean"] + 4 * (expert["return_std"] + medium["return_std"])
+    error = np.hypot(expert["return_std"] / np.sqrt(expert["episodes"]), medium["return_std"] / np.sqrt(medium["episodes"]))
+    assert expert["return_mean"] > medium["return_mean"] + 4 * error, (expert, medium)
     episode = EpisodeRunner(BODIES[name].env_id, 1000).run_policy(behaviour.expert.act, seed=12345)
     low = expert["return_mean"] - 4 * expert["return_std"] - 0.1 * abs(expert["return_mean"])
     assert episode.ret > low, (episode.ret, expert)

@@ -35,7 +35,7 @@ class Generate(SceneFlags):
     ars_iterations: int | None = None
     """hopper, halfcheetah, walker2d: ARS updates with --policy-out"""
     sac_steps: int | None = None
-    """walker2d (or --learner sac): SAC env steps with --policy-out (default 150000)"""
+    """walker2d (or --learner sac): SAC env steps with --policy-out (default 290000)"""
     tall_iterations: int | None = None
     """hopper: ARS updates fine-tuning the expert into the tall gait with --policy-out"""
     workers: int | None = None

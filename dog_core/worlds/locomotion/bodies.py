@@ -48,6 +48,8 @@ class Body:
     """Where set, `generate --policy-out` trains SAC, not ARS (`ars` stays for `--learner ars`)."""
     levels: tuple[str, ...] = LEVELS
     """The dataset levels it records (the hopper adds `speeds` and `gaits`)."""
+    reward_guard: str | None = None
+    """The reward table's guard where it asks more than `stay_up`; None: `stay_up`."""
 
     @property
     def z(self) -> int:
@@ -110,6 +112,9 @@ WALKER2D = Body(
     # ARS V2-t's Walker2d settings (the paper's Table 9), its alive bonus shifted out
     ars=ARSConfig(env_id="Walker2d-v5", directions=40, top_directions=30, step_size=0.03, noise=0.025),
     stay_up="above:z=1.0,w=100",
+    # the reward table's: a steady pull up, as the hopper's; on reset seeds 7000-7019 (not the
+    # table's) medium-expert ran 33.5 against 23.0 with stay_up, the other levels within noise
+    reward_guard="above:z=1.1,w=1000",
     task=(
         "A two-legged planar walker (MuJoCo's Walker2d) walks along a flat floor. It falls, ending "
         "the episode, when its torso drops below z = 0.8 m or its pitch leaves -1..1 rad; faster "

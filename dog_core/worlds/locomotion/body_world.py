@@ -68,7 +68,7 @@ class LocomotionWorld(NoSuite):
 
     def __init__(self, body: Body, scene: Scene | None = None, reward_goal: Scenario | None = None) -> None:
         """`scene` and `reward_goal` default to the bodies' shared recipe (`body_scene`) and speed
-        with the body's stay-up guard; the hopper passes its own."""
+        with the body's reward guard; the hopper passes its own."""
         from dog_core.worlds.locomotion.rewards import RewardTable
 
         self.body = body
@@ -78,7 +78,7 @@ class LocomotionWorld(NoSuite):
         self.draw = DrawSpec(floor_dims=None, view="hopper")
         if reward_goal is None:
             reward_goal = Scenario(
-                "rewards", f"maximize:vx ; {body.stay_up}", description="towards speed, kept upright"
+                "rewards", f"maximize:vx ; {body.reward_guard or body.stay_up}", description="towards speed, kept upright"
             )
         self.reward_table = RewardTable(body.data, reward_goal, body.paper_scores, body.z)
 

@@ -92,7 +92,7 @@ class SACConfig:
     """stable-baselines3 SAC with its defaults (D4RL's own SAC used the same 256x256 networks)."""
 
     env_id: str = "Walker2d-v5"
-    total_steps: int = 150_000
+    total_steps: int = 290_000
     learning_starts: int = 10_000
     """Env steps of uniformly random actions before the first update (SB3's default is 100)."""
     eval_every: int = 10_000
