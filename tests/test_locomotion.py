@@ -63,7 +63,9 @@ def test_shipped_behaviour_policies_run_as_their_files_say(name):
     world = get_world(name)
     behaviour = load_behaviour(world.policy_dir(), scene=name)
     expert, medium = behaviour.expert_meta["evaluation"], behaviour.medium_meta["evaluation"]
-    error = np.hypot(expert["return_std"] / np.sqrt(expert["episodes"]), medium["return_std"] / np.sqrt(medium["episodes"]))
+    error = np.hypot(
+        expert["return_std"] / np.sqrt(expert["episodes"]), medium["return_std"] / np.sqrt(medium["episodes"])
+    )
     assert expert["return_mean"] > medium["return_mean"] + 4 * error, (expert, medium)
     episode = EpisodeRunner(BODIES[name].env_id, 1000).run_policy(behaviour.expert.act, seed=12345)
     low = expert["return_mean"] - 4 * expert["return_std"] - 0.1 * abs(expert["return_mean"])

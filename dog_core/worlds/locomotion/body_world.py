@@ -78,7 +78,9 @@ class LocomotionWorld(NoSuite):
         self.draw = DrawSpec(floor_dims=None, view="hopper")
         if reward_goal is None:
             reward_goal = Scenario(
-                "rewards", f"maximize:vx ; {body.reward_guard or body.stay_up}", description="towards speed, kept upright"
+                "rewards",
+                f"maximize:vx ; {body.reward_guard or body.stay_up}",
+                description="towards speed, kept upright",
             )
         self.reward_table = RewardTable(body.data, reward_goal, body.paper_scores, body.z)
 
