@@ -169,9 +169,13 @@ def test_interrupted_evaluate_leaves_a_readable_recording(tmp_path, sig):
                 return 0
 
         end = time.time() + 120
-        while agent_rows() < 50 and time.time() < end:
+        while agent_rows() < 50 and time.time() < end and proc.poll() is None:
             time.sleep(0.5)
-        assert agent_rows() >= 50, "the recording never got going"
+        if agent_rows() < 50:  # say why: the child's exit and stderr, or its state after 120 s
+            exited = proc.poll()
+            err = proc.stderr.read()[-2000:] if exited is not None else "(still running)"
+            size = path.stat().st_size if path.exists() else None
+            raise AssertionError(f"the recording never got going: exit {exited}, {size} bytes written, stderr: {err}")
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
     finally:
