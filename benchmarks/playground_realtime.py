@@ -64,7 +64,8 @@ def run_preset(session, preset: str, seconds: float, max_steps: int | None = Non
             time.sleep(0.02)
         wall = time.perf_counter() - t0
         cpu1 = cpu_seconds()
-        session.stop_rollout("paused")
+        if session.running:  # a rollout that ended itself (a fall) keeps its own reason
+            session.stop_rollout("paused")
     finally:
         session.recording.replan = planned
     steps, sim = session.env_step, session.sim_time

@@ -46,3 +46,14 @@ def test_every_reward_table_cell_has_its_models():
                 assert (directory / f"{stem}.json").exists(), f"{world.scene.name} {level}: no {stem} in {directory}"
             meta = DiffusionPlanner.load(directory).meta
             assert meta["dataset_id"] == table.dataset_id(level), (world.scene.name, level)
+
+
+def test_every_scene_s_playground_model_is_shipped():
+    """`launch.py --scene S` loads the scene's fast planner where it names one (the walker's since
+    2026-12-18), so a scene naming one that is not shipped would fail to open."""
+    for name, world in worlds().items():
+        directory = world.scene.playground_checkpoint_dir
+        for stem in ("planner", "executor"):
+            assert (directory / f"{stem}.json").exists(), f"{name}: no {stem} in {directory}"
+        if world.scene.fast_checkpoint is not None:
+            assert DiffusionPlanner.load(directory).meta["scene"] == world.scene.name

@@ -50,6 +50,9 @@ class Body:
     """The dataset levels it records (the hopper adds `speeds` and `gaits`)."""
     reward_guard: str | None = None
     """The reward table's guard where it asks more than `stay_up`; None: `stay_up`."""
+    fast_planner: bool = False
+    """Whether the playground plans with `<name>-fast` (a two-level U-Net at 2 DDIM steps, as the
+    hopper's) instead of the medium-expert planner at the world's 5 steps."""
 
     @property
     def z(self) -> int:
@@ -125,6 +128,10 @@ WALKER2D = Body(
     guide_scale=0.1,  # the hopper's
     # ARS plateaued at a diving gait (510, normalised 11; docs/locomotion.md): SAC, as D4RL's data
     sac=SACConfig(env_id="Walker2d-v5"),
+    # 125 steps a second, as the hopper's: the page's replans every 2 steps need its fast planner
+    # (the cheetah's 20 a second leave the default's time; its fast planner's goals went astray at
+    # 2 steps: docs/playground.md)
+    fast_planner=True,
 )
 """Walker2d-v5: 17 dims (z the torso's absolute height, velocities clipped to +-10); terminates
 when unhealthy; reward = forward speed + 1 alive - 0.001 |a|^2."""

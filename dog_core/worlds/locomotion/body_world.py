@@ -24,7 +24,8 @@ from dog_core.worlds.locomotion.metrics import episode_metrics, plot_hopper, sum
 def body_scene(body: Body) -> Scene:
     """The hopper's recipe (stride 1, x0-predicting on 100 steps, the executor inverse dynamics over
     4 steps) at the body's horizon, trained half as long (each level has its own model, and six
-    must fit here), on the body's medium-expert data by default."""
+    must fit here), on the body's medium-expert data by default; the playground plans with the
+    body's fast planner where it has one (`Body.fast_planner`), as the hopper's does."""
     return Scene(
         name=body.name,
         family="locomotion",
@@ -42,6 +43,7 @@ def body_scene(body: Body) -> Scene:
         diffusion_steps=100,
         train_steps=(8_000, 6_000),
         checkpoint=f"{body.name}-medium-expert",
+        fast_checkpoint=f"{body.name}-fast" if body.fast_planner else None,
     )
 
 
