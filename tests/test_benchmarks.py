@@ -164,3 +164,14 @@ def test_door_tracking_tiny_compares_each_replans_plan_with_the_executed_hinge(t
         for r in run["rows"]:
             # the first 64 steps are the reach towards the lever: the door stays shut in plan and rollout
             assert abs(r["planned_ahead"]) < 0.2 and 0.0 <= r["executed_ahead"] < 0.1 and 0.0 <= r["gap"] < 0.2, r
+
+
+def test_conv_kernels_times_each_kernel_and_names_the_samplers_pick(tmp_path):
+    out = tmp_path / "kernels.json"
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "conv_kernels.py"), "--checkpoints", "hopper-fast", "door"]
+    proc = subprocess.run([*cmd, "--rows", "8", "--repeats", "1", "--json", str(out)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = {r["planner"]: r for r in json.loads(out.read_text())["rows"]}
+    assert rows["hopper-fast"]["pick"] == "ATen" and rows["door"]["pick"] == "oneDNN"  # 8 x 32 and 8 x 128 channels
+    assert all(r[k] > 0 for r in rows.values() for k in ("onednn", "aten_forward", "aten"))
+    assert "| hopper-fast (32) | 8 |" in proc.stdout

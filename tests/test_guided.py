@@ -190,3 +190,32 @@ def test_a_trace_records_each_reverse_step_and_changes_nothing(planner):
     warm: list[np.ndarray] = []
     sample_plans(planner, goal, CENTRE, settings, seed=3, init=traced.plans, trace=warm)
     assert 1 < len(warm) < len(trace)  # a warm start runs (and records) only the steps below its level
+
+
+def test_small_batches_run_on_aten_kernels_and_plan_the_same(monkeypatch):
+    """The playground's 8 plans on the fast planner run on ATen's convolutions (faster there than
+    oneDNN's, docs/benchmarks.md); the plans equal oneDNN's up to float round-off, torch's switch
+    is restored after, and a large batch keeps oneDNN."""
+    import dog_core.models.conv_kernels as kernels
+
+    planner = DiffusionPlanner.load(SCENE.playground_checkpoint_dir)
+    seen: list[bool] = []
+    forward = planner.model.forward
+
+    def spy(*args, **kwargs):
+        seen.append(torch.backends.mkldnn.enabled)
+        return forward(*args, **kwargs)
+
+    monkeypatch.setattr(planner.model, "forward", spy)
+    goal, settings = parse_goal("reach:x=5,y=5", planner.state_dims), replace(FAST, samples=8, steps=5)
+    aten = sample_plans(planner, goal, CENTRE, settings, seed=3)
+    assert seen and not any(seen) and torch.backends.mkldnn.enabled
+    seen.clear()
+    monkeypatch.setattr(kernels, "SMALL_WORK", 0)
+    onednn = sample_plans(planner, goal, CENTRE, settings, seed=3)
+    assert seen and all(seen)
+    np.testing.assert_allclose(aten.plans, onednn.plans, atol=1e-3)
+    seen.clear()
+    monkeypatch.setattr(kernels, "SMALL_WORK", 256)
+    sample_plans(planner, goal, CENTRE, replace(settings, samples=64), seed=3)
+    assert seen and all(seen)

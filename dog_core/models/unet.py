@@ -50,6 +50,11 @@ class UnetConfig:
             raise DogError(f"kernel_size must be odd, got {self.kernel_size}")
 
     @property
+    def widest(self) -> int:
+        """Channels at the widest level."""
+        return self.dim * max(self.dim_mults)
+
+    @property
     def horizon_multiple(self) -> int:
         """Horizons must be divisible by this (one halving per level but the last)."""
         return 2 ** (len(self.dim_mults) - 1)

@@ -21,6 +21,7 @@ import torch
 from dog_core.errors import DogError
 from dog_core.goals.batch import GoalBatch
 from dog_core.goals.goal import Goal
+from dog_core.models.conv_kernels import conv_kernels_for
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.planning.selection import choose, torn, velocity_limits
 from dog_core.planning.waypoints import position_velocity_pairs
@@ -301,27 +302,28 @@ def sample_batch(
 
     if trace is not None:
         trace.append(physical(x).reshape(n_starts, n, h, planner.state_dim).cpu().numpy())
-    for k, t in enumerate(schedule):
-        guided = bool(guide) and k >= guided_from
-        step = settings.scale * _step_factor(settings, diffusion.noise_std(t), first_std)
-        # Repeated iterations: the first guide_iters - 1 gradient steps refine x_n in place,
-        # the last goes with the reverse step.
-        for _ in range(settings.guide_iters - 1 if guided else 0):
-            _, grad = denoise(x, t, True)
-            x = x - step * grad
+    with conv_kernels_for(model, len(cond), device):  # the playground's 8 plans: ATen's kernels
+        for k, t in enumerate(schedule):
+            guided = bool(guide) and k >= guided_from
+            step = settings.scale * _step_factor(settings, diffusion.noise_std(t), first_std)
+            # Repeated iterations: the first guide_iters - 1 gradient steps refine x_n in place,
+            # the last goes with the reverse step.
+            for _ in range(settings.guide_iters - 1 if guided else 0):
+                _, grad = denoise(x, t, True)
+                x = x - step * grad
+                x[:, : c + 1] = cond
+            x0, grad = denoise(x, t, guided)
+            t_prev = schedule[k + 1] if k + 1 < len(schedule) else -1
+            if settings.method == "ddpm":
+                fresh = noise.draw(tuple(x.shape[1:])) if t_prev >= 0 else None
+                x = diffusion.ddpm_step(x, x0, t, t_prev, None, noise=fresh)
+            else:
+                x = diffusion.ddim_step(x, x0, t, t_prev)
+            if grad is not None:
+                x = x - step * grad
             x[:, : c + 1] = cond
-        x0, grad = denoise(x, t, guided)
-        t_prev = schedule[k + 1] if k + 1 < len(schedule) else -1
-        if settings.method == "ddpm":
-            fresh = noise.draw(tuple(x.shape[1:])) if t_prev >= 0 else None
-            x = diffusion.ddpm_step(x, x0, t, t_prev, None, noise=fresh)
-        else:
-            x = diffusion.ddim_step(x, x0, t, t_prev)
-        if grad is not None:
-            x = x - step * grad
-        x[:, : c + 1] = cond
-        if trace is not None:
-            trace.append(physical(x).reshape(n_starts, n, h, planner.state_dim).cpu().numpy())
+            if trace is not None:
+                trace.append(physical(x).reshape(n_starts, n, h, planner.state_dim).cpu().numpy())
 
     phys = physical(x)
     with torch.no_grad():
