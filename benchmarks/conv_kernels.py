@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dog_core.errors import DogError
 from dog_core.models.conv_kernels import SMALL_WORK
 from dog_core.planning.planner import DiffusionPlanner
 from dog_core.worlds.base import ASSETS
@@ -61,7 +62,10 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for name in args.checkpoints:
         directory = Path(name) if Path(name).is_dir() else ASSETS / "checkpoints" / name
-        planner = DiffusionPlanner.load(directory)
+        try:
+            planner = DiffusionPlanner.load(directory)
+        except DogError as e:
+            parser.error(str(e))
         widest = planner.model.config.widest
         for rows in args.rows:
             best = {k: min(step_ms(planner, rows, *v) for _ in range(args.repeats)) for k, v in KERNELS.items()}

@@ -89,10 +89,10 @@ def presets_for(world) -> dict[str, HopperWeights]:
 HOPPER_PRESETS: dict[str, HopperWeights] = {n: slider_weights(s.goal) for n, s in HOPPER_SCENARIOS.items()}
 """The sliders of each hopper preset: the scenarios of `evaluate --scene hopper`."""
 PAGE_STEPS = 2
-"""DDIM steps per replan in the page, on a body's fast planner (`hopper-fast`, `halfcheetah-fast`,
-`walker2d-fast`): at the world's 5 a hopper replan took ~50 ms in the page, every 2 env steps (16 ms
-of sim time), so the robot ran at 0.2x real time; headless, 2 steps move every goal as 5 do
-(docs/playground.md, "The hopper's fast planner" and "The cheetah's and the walker's")."""
+"""DDIM steps per replan in the page, on a body's fast planner (`hopper-fast`, `walker2d-fast`): at the
+world's 5 a hopper replan took ~50 ms in the page, every 2 env steps (16 ms of sim time), so the
+robot ran at 0.2x real time; headless, 2 steps move every goal as 5 do (docs/playground.md, "The
+hopper's fast planner" and "Every robot's page")."""
 BODY_RGB = (204, 153, 102)
 DENOISE_LIFT = 1.2
 """Metres above the guided torso paths at which the scrubber draws the unguided ones."""
@@ -155,7 +155,7 @@ class HopperView:
         cam.up, cam.position, cam.look_at = (0.0, 0.0, 1.0), (0.5, -4.0, 1.4), (0.0, 0.0, 0.8)
 
     def sampler_defaults(self) -> SamplerSettings:
-        """PAGE_STEPS on a world with a fast planner measured at it (every planar body's), else the world's."""
+        """PAGE_STEPS on a world with a fast planner measured at it (the hopper's, the walker's), else the world's."""
         fast = self.world.scene.fast_checkpoint is not None
         return replace(self.world.sampler_defaults(), steps=PAGE_STEPS) if fast else self.world.sampler_defaults()
 
