@@ -130,6 +130,7 @@ def test_sample_cli_writes_plans_in_physical_units(tmp_path):
         (["--start", "3", "3", "--samples", "0"], "--samples must be >= 1"),
         (["--start", "3", "3", "--checkpoint", "/nonexistent/ckpt"], "python -m dog_core train"),
         (["--start", "3", "3", "--method", "ddpm", "--steps", "5000"], "DDPM steps must be in 1..1000"),
+        (["--start", "3", "3", "--steps", "0"], "steps must be >= 1"),  # not the default in disguise
     ],
 )
 def test_sample_cli_refuses_bad_input(tmp_path, args, message):

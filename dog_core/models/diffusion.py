@@ -195,7 +195,7 @@ class GaussianDiffusion(nn.Module):
         """
         if method not in ("ddpm", "ddim"):
             raise DogError(f"unknown sampling method {method!r}; use 'ddpm' or 'ddim'")
-        steps = steps or min(DEFAULT_SAMPLE_STEPS, self.n_steps)
+        steps = min(DEFAULT_SAMPLE_STEPS, self.n_steps) if steps is None else steps
         if not 1 <= steps <= self.n_steps:
             raise DogError(f"{method.upper()} steps must be in 1..{self.n_steps}, got {steps}")
         return sorted({int(round(v)) for v in torch.linspace(self.n_steps - 1, 0, steps).tolist()}, reverse=True)

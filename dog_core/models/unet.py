@@ -37,8 +37,11 @@ class UnetConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dim_mults", tuple(int(m) for m in self.dim_mults))
-        if self.state_dim < 1 or self.dim < 1 or not self.dim_mults:
-            raise DogError(f"invalid U-Net sizes: {self}")
+        if self.state_dim < 1 or self.dim < 1 or not self.dim_mults or min(self.dim_mults) < 1:
+            raise DogError(
+                f"invalid U-Net sizes: dim {self.dim} and dim_mults {self.dim_mults} must be >= 1 "
+                f"(state_dim {self.state_dim})"
+            )
         for m in self.dim_mults:
             if (self.dim * m) % self.groups:
                 raise DogError(

@@ -65,8 +65,9 @@ class AgentConfig:
     paper's planner."""
 
     def __post_init__(self) -> None:
-        if self.replan_every < 1 or self.lookahead < 0 or self.max_steps < 1 or self.context < 0:
-            raise DogError(f"need replan_every >= 1, lookahead >= 0, max_steps >= 1, context >= 0: {self}")
+        for name, low in (("replan_every", 1), ("lookahead", 0), ("max_steps", 1), ("context", 0)):
+            if getattr(self, name) < low:
+                raise DogError(f"{name} must be >= {low}, got {getattr(self, name)}")
         if not 0.0 <= self.path_velocity <= 1.0:
             raise DogError(f"path_velocity must be in [0, 1], got {self.path_velocity}")
         if any(d < 0 for d in self.held_dims):

@@ -12,6 +12,7 @@ and the plan to follow in each (`dog_core.planning.selection`).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -77,6 +78,8 @@ class SamplerSettings:
             raise DogError(f"samples must be >= 1, got {self.samples}")
         if self.method not in ("ddpm", "ddim"):
             raise DogError(f"method must be 'ddpm' or 'ddim', got {self.method!r}")
+        if self.steps is not None and self.steps < 1:
+            raise DogError(f"steps must be >= 1 (or left out for the default), got {self.steps}")
         if self.guide_schedule not in GUIDE_SCHEDULES:
             raise DogError(f"guide_schedule must be one of {GUIDE_SCHEDULES}, got {self.guide_schedule!r}")
         if self.grad_norm not in GRAD_NORMS:
@@ -85,8 +88,13 @@ class SamplerSettings:
             raise DogError(f"warm_fraction must be in (0, 1], got {self.warm_fraction}")
         if not (0.0 <= self.guide_fraction <= 1.0):
             raise DogError(f"guide_fraction must be in [0, 1], got {self.guide_fraction}")
-        if self.guide_iters < 1 or not (self.scale >= 0) or not (self.clip > 0):
-            raise DogError(f"need guide_iters >= 1, scale >= 0 and clip > 0: {self}")
+        for name, ok, rule in (
+            ("scale", 0 <= self.scale < math.inf, "a finite number >= 0"),
+            ("clip", 0 < self.clip < math.inf, "a finite number > 0"),
+            ("guide_iters", self.guide_iters >= 1, ">= 1"),
+        ):
+            if not ok:
+                raise DogError(f"{name} must be {rule}, got {getattr(self, name)}")
 
 
 @dataclass
