@@ -85,12 +85,24 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
             "'reach:x=4,y=3' and the solid obstacle 'box,x0=3.5,y0=2.5,x1=4.5,y1=4.5' can never both hold",
         ),
         (["--goal", "partial:x=9"], "'partial:x=9' asks x = 9, outside the maze's free floor"),
+        (
+            ["--goal", "reach:x=3,y=4 ; avoid:circle,cx=3,cy=4,r=0.5"],
+            "'reach:x=3,y=4' and 'avoid:circle,cx=3,cy=4,r=0.5' can never both hold",
+        ),
     ],
 )
 def test_evaluate_refuses_bad_input(args, message):
     r = run_cli(*args, "--episodes", "1", "--max-steps", "5") if "--episodes" not in args else run_cli(*args)
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_goal_met_where_it_starts_needs_no_plan_and_reports_it(tmp_path):
+    out = tmp_path / "r.json"
+    r = run_cli("--goal", "reach:x=3,y=3", "--start", "3", "3", "--episodes", "2", "--json", str(out))
+    assert r.returncode == 0 and "plan p50 -" in r.stdout, r.stderr
+    m = json.loads(out.read_text())["scenarios"]["custom"]["guided"]
+    assert m["success_rate"] == 1.0 and m["plan_latency_ms_p50"] is None
 
 
 def test_all_scenarios_are_defined():

@@ -135,9 +135,10 @@ def run(args: Evaluate) -> int:
                 )
                 m = res.metrics
                 m["seconds"] = time.perf_counter() - t0
+                p50 = m["plan_latency_ms_p50"]  # None where no episode needed a plan (each began satisfied)
                 print(
-                    f"{sc.name:15s} {method:7s} {world.summary_line(m)}  plan p50 {m['plan_latency_ms_p50']:.0f} ms  "
-                    f"({m['seconds']:.0f} s)",
+                    f"{sc.name:15s} {method:7s} {world.summary_line(m)}  plan p50 "
+                    f"{'-' if p50 is None else f'{p50:.0f} ms'}  ({m['seconds']:.0f} s)",
                     flush=True,
                 )
                 if res.rollout.recording_error:

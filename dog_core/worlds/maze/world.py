@@ -9,7 +9,7 @@ import numpy as np
 
 from dog_core.errors import DogError
 from dog_core.goals import parse_goal
-from dog_core.goals.terms import Reach
+from dog_core.goals.terms import Avoid, Reach
 from dog_core.planning.agent import AgentConfig, Rollout
 from dog_core.planning.guided import SamplerSettings
 from dog_core.shapes import parse_shape
@@ -131,20 +131,25 @@ class MazeWorld:
     def check_goal(self, goal_spec: str, obstacles: tuple[str, ...]) -> None:
         """Refuse a target off the free floor or inside a solid obstacle, and a partial goal no free
         cell can meet: goals whose terms can never hold together, named in one line."""
-        shapes = [(spec, parse_shape(spec)) for spec in obstacles]
+        shapes = [(f"the solid obstacle {spec!r}", parse_shape(spec)) for spec in obstacles]
+        goal = parse_goal(goal_spec, self.scene.state_dims)
+        shapes += [
+            (f"{t.to_spec()!r}", t.shape)
+            for t in goal.terms
+            if isinstance(t, Avoid) and t.weight > 0 and (t.x, t.y) == ("x", "y")
+        ]
         free = np.array(self.layout.free_cells, dtype=np.float64)
-        for term in parse_goal(goal_spec, self.scene.state_dims).terms:
+        for term in goal.terms:
             if not isinstance(term, Reach):
                 continue
             if {"x", "y"} <= set(term.targets):
                 tx, ty = term.targets["x"], term.targets["y"]
                 if not self.layout.is_free_point(tx, ty):
                     raise DogError(f"target ({tx:g}, {ty:g}) of {term.to_spec()!r} is outside the maze's free space")
-                for spec, shape in shapes:
+                for what, shape in shapes:
                     if shape.distance(tx, ty) < 0:
                         raise DogError(
-                            f"{term.to_spec()!r} and the solid obstacle {spec!r} can never both hold: the target "
-                            f"({tx:g}, {ty:g}) is inside it"
+                            f"{term.to_spec()!r} and {what} can never both hold: the target ({tx:g}, {ty:g}) is inside it"
                         )
             for dim in ("x", "y"):
                 if dim in term.targets:
