@@ -85,6 +85,9 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
             "'reach:x=4,y=3' and the solid obstacle 'box,x0=3.5,y0=2.5,x1=4.5,y1=4.5' can never both hold",
         ),
         (["--goal", "partial:x=9"], "'partial:x=9' asks x = 9, outside the maze's free floor"),
+        (["--json", "/nonexistent/r.json"], "--json /nonexistent/r.json: folder /nonexistent does not exist"),
+        (["--plot", "figure.txt"], "--plot figure.txt: a figure must be an image file"),
+        (["--suite", "random", "--trajectories", "t.json"], "--trajectories t.json: the file must end in .npz"),
         (
             ["--goal", "reach:x=3,y=4 ; avoid:circle,cx=3,cy=4,r=0.5"],
             "'reach:x=3,y=4' and 'avoid:circle,cx=3,cy=4,r=0.5' can never both hold",

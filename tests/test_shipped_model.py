@@ -139,6 +139,12 @@ def test_sample_cli_refuses_bad_input(tmp_path, args, message):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
+def test_sample_cli_refuses_an_output_it_would_not_write_as_named(tmp_path):
+    r = run_cli("sample", "--start", "3", "3", "--out", str(tmp_path / "plans.txt"))  # np.savez would add .npz
+    assert r.returncode == 2 and "the file must end in .npz" in r.stderr, r.stderr
+    assert not list(tmp_path.iterdir())
+
+
 def test_train_cli_refuses_a_missing_dataset(tmp_path, monkeypatch):
     env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "empty")}
     r = subprocess.run(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dog_core.commands.common import DeviceFlags, SceneFlags, load_models
+from dog_core.commands.common import DeviceFlags, SceneFlags, check_outputs, load_models
 from dog_core.errors import DogError
 from dog_core.worlds.registry import get_world
 
@@ -44,6 +44,7 @@ def run(args: Bench) -> int:
     from dog_core.evaluation.bench import format_tables, run_bench, write_json
 
     world = get_world(args.scene)
+    check_outputs(json=(args.json, "json"))
     _, planner, executor = load_models(args.checkpoint, world.scene, args.torch_device())
     if args.threads:
         import torch

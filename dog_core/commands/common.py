@@ -177,6 +177,35 @@ def load_models(checkpoint: str | None, scene, device=None):
     return directory, planner, load_executor(directory, hint=hint, device=device)
 
 
+OUTPUT_SUFFIXES = {"json": (".json",), "npz": (".npz",), "rrd": (".rrd",)}
+"""What each kind of output file must be called; figures take any format matplotlib writes."""
+
+
+def check_outputs(**paths: tuple[str | None, str]) -> None:
+    """Refuse, before any work is done, an output `--flag` whose folder does not exist or is not
+    writable, or whose name is not of its kind (`kind`: json, npz, rrd or figure): results computed
+    for minutes must not be lost at the end for want of a folder. `paths`: flag -> (path, kind)."""
+    import os
+
+    for flag, (path, kind) in paths.items():
+        if not path:
+            continue
+        name = f"--{flag.replace('_', '-')} {path}"
+        suffix = Path(path).suffix.lower()
+        if kind == "figure":
+            from matplotlib.backend_bases import FigureCanvasBase
+
+            if suffix.lstrip(".") not in FigureCanvasBase.get_supported_filetypes():
+                raise DogError(f"{name}: a figure must be an image file matplotlib writes (.png, .pdf, .svg, ...)")
+        elif suffix not in OUTPUT_SUFFIXES[kind]:
+            raise DogError(f"{name}: the file must end in {' or '.join(OUTPUT_SUFFIXES[kind])}")
+        folder = Path(path).parent
+        if not folder.is_dir():
+            raise DogError(f"{name}: folder {folder} does not exist")
+        if not os.access(folder, os.W_OK):
+            raise DogError(f"{name}: folder {folder} is not writable")
+
+
 def write_json(path: str | None, report: dict) -> None:
     if not path:
         return

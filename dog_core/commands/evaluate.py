@@ -18,6 +18,7 @@ from dog_core.commands.common import (
     LanguageFlags,
     SamplerFlags,
     SceneFlags,
+    check_outputs,
     load_models,
     write_json,
 )
@@ -83,6 +84,7 @@ def run(args: Evaluate) -> int:
 
     world = get_world(args.scene)
     scene = world.scene
+    check_outputs(json=(args.json, "json"), trajectories=(args.trajectories, "npz"), plot=(args.plot, "figure"))
     if args.suite is not None and args.protocol is not None:
         raise DogError("--suite and --protocol exclude each other")
     if args.suite is not None:

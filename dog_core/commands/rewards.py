@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from dog_core.commands.common import AgentFlags, DeviceFlags, SamplerFlags, write_json
+from dog_core.commands.common import AgentFlags, DeviceFlags, SamplerFlags, check_outputs, write_json
 from dog_core.errors import DogError
 from dog_core.worlds.registry import get_world
 
@@ -31,6 +31,7 @@ def run(args: Rewards) -> int:
     from dog_core.evaluation.evaluate import scenario_agent_config
 
     world = get_world(args.scene)
+    check_outputs(json=(args.json, "json"))
     table = getattr(world, "reward_table", None)
     if table is None:
         raise DogError(f"scene {args.scene!r} has no reward table: its datasets record no rewards to score")

@@ -7,7 +7,7 @@ from typing import Literal
 
 import numpy as np
 
-from dog_core.commands.common import DeviceFlags, LanguageFlags, SceneFlags, checkpoint_dir
+from dog_core.commands.common import DeviceFlags, LanguageFlags, SceneFlags, check_outputs, checkpoint_dir
 from dog_core.errors import DogError
 from dog_core.planning.guided import SamplerSettings
 from dog_core.worlds.registry import get_world
@@ -42,6 +42,7 @@ def run(args: Sample) -> int:
 
     if not args.out:
         raise DogError("sample needs --out FILE.npz")
+    check_outputs(out=(args.out, "npz"))
     world = get_world(args.scene)
     scene = world.scene
     if args.samples < 1:
