@@ -189,6 +189,7 @@ class Playground:
             directory = own or world.scene.playground_checkpoint_dir
             hint = TRAIN_HINT.format(scene=scene, dataset=world.scene.default_dataset_id, out=directory)
             planner, executor = load_models(directory, hint, self.device)
+            world.scene.check_model(directory, planner, executor)
 
             def make_recorder(path: Path, name: str, blueprint=True, world=world, planner=planner) -> RerunRecorder:
                 return world.recorder(path, planner.checkpoint_id, name, blueprint=blueprint)

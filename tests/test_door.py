@@ -132,6 +132,17 @@ def test_bad_door_input_is_one_line_exit_2(argv, says, capsys):
     assert says in err and "\n" not in err, err
 
 
+def test_another_scenes_checkpoint_is_refused_in_one_line(capsys, tmp_path):
+    from dog_core.worlds.base import ASSETS
+
+    hopper, door = str(ASSETS / "checkpoints" / "hopper"), str(ASSETS / "checkpoints" / "door")
+    assert main(["evaluate", "--scene", "door", "--checkpoint", hopper, "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "plans 11-dim states" in err and "not the 39 of scene 'door'" in err and "\n" not in err, err
+    assert main(["sample", "--scene", "hopper", "--checkpoint", door, "--out", str(tmp_path / "x.npz")]) == 2
+    assert "not the 11 of scene 'hopper'" in capsys.readouterr().err
+
+
 def test_a_missing_door_dataset_names_the_command_that_makes_it(minari_root, capsys, tmp_path):
     assert main(["train", "--scene", "door", "--out", str(tmp_path / "m"), "--quiet"]) == 2
     err = capsys.readouterr().err

@@ -331,3 +331,18 @@ def test_launch_names_the_scenes_it_can_serve():
         and "unknown scene 'maze2d-spiral'" in r.stderr
         and "with a checkpoint: maze2d-open" in r.stderr
     )
+
+
+def test_launch_refuses_another_scenes_checkpoint_before_serving():
+    import subprocess
+    import sys
+
+    hopper = "assets/checkpoints/hopper"
+    r = subprocess.run(
+        [sys.executable, "launch.py", "--scene", "door", "--checkpoint", hopper, "--port", "0"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2 and "not the 39 of scene 'door'" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert "playground on" not in r.stdout

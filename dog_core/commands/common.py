@@ -174,7 +174,9 @@ def load_models(checkpoint: str | None, scene, device=None):
 
     directory, hint = checkpoint_dir(checkpoint, scene)
     planner = DiffusionPlanner.load(directory, hint=hint, device=device)
-    return directory, planner, load_executor(directory, hint=hint, device=device)
+    executor = load_executor(directory, hint=hint, device=device)
+    scene.check_model(directory, planner, executor)
+    return directory, planner, executor
 
 
 OUTPUT_SUFFIXES = {"json": (".json",), "npz": (".npz",), "rrd": (".rrd",)}

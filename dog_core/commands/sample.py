@@ -57,6 +57,7 @@ def run(args: Sample) -> int:
         settings = replace(settings, scale=args.scale)
     directory, hint = checkpoint_dir(args.checkpoint, scene)
     planner = DiffusionPlanner.load(directory, hint=hint, device=args.torch_device())
+    scene.check_model(directory, planner)
     plan = sample_plans(planner, goal, start, settings, seed=args.seed)
     plans = plan.plans[0]
     energies = {f"energy_{name}": values[0] for name, values in plan.terms.items()}

@@ -87,6 +87,26 @@ class Scene:
         """The model the playground loads: the fast one where the scene ships one (docs/benchmarks.md)."""
         return ASSETS / "checkpoints" / self.fast_checkpoint if self.fast_checkpoint else self.checkpoint_dir
 
+    def check_model(self, directory: str | Path, planner, executor=None) -> None:
+        """Refuse a model trained on another scene's states or actions (a hopper checkpoint given to
+        the door), in one line, before it is asked for a plan."""
+        dims = tuple(planner.state_dims)
+        if dims != self.state_dims:
+            shown = ", ".join(dims[:6]) + (", ..." if len(dims) > 6 else "")
+            raise DogError(
+                f"the planner in {directory} plans {len(dims)}-dim states ({shown}; trained for scene "
+                f"{planner.meta.get('scene', '?')!r}), not the {self.state_dim} of scene {self.name!r}"
+            )
+        if executor is not None and (executor.config.state_dim, executor.config.action_dim) != (
+            self.state_dim,
+            len(self.action_dims),
+        ):
+            raise DogError(
+                f"the executor in {directory} maps {executor.config.state_dim}-dim states to "
+                f"{executor.config.action_dim} actions, not the {self.state_dim} and {len(self.action_dims)} of "
+                f"scene {self.name!r}"
+            )
+
     def dim_index(self, name: str) -> int:
         """Index of a named state dim, with an error listing the valid names."""
         if name not in self.state_dims:

@@ -132,6 +132,7 @@ class RewardTable:
             t0 = time.perf_counter()
             planner = DiffusionPlanner.load(directory, hint=hint, device=device)
             executor = load_executor(directory, hint=hint, device=device)
+            world.scene.check_model(directory, planner, executor)
             dog = evaluate_scenario(world, planner, executor, goal, episodes, settings, agent_config, seed=seed)
             bc_policy = load_bc(directory, hint=hint, device=device)
             bc = summarize(run_policy(bc_policy, world, episodes, seed, agent_config.max_steps))
