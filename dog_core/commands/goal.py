@@ -7,7 +7,7 @@ from typing import Annotated
 
 import tyro
 
-from dog_core.commands.common import LanguageFlags, SceneFlags, write_json
+from dog_core.commands.common import LanguageFlags, SceneFlags, check_outputs, write_json
 from dog_core.errors import DogError
 from dog_core.worlds.registry import get_world
 
@@ -26,6 +26,7 @@ def run(args: GoalFromText) -> int:
     if args.text is None:
         raise DogError('goal needs --text "SENTENCE"')
     world = get_world(args.scene)
+    check_outputs(json=(args.json, "json"))  # before the model is asked (and paid for)
     said = args.goal_from_text(world, tuple(args.obstacle))
     write_json(args.json, said.to_json() | {"scene": world.scene.name, "obstacles": list(args.obstacle)})
     print(f"# {said.explanation} ({said.model}, {said.answers})")
