@@ -202,6 +202,9 @@ def test_expression_errors_at_evaluation_are_clear():
         parse_goal("expr:mean(x", DIMS)
     with pytest.raises(DogError, match="longer than"):
         parse_goal("expr:" + "+".join(["x[0]"] * 200), DIMS)
+    for constant in ("5", "1/0", "pi * 2"):  # nothing to differentiate: the sampler used to crash on it
+        with pytest.raises(DogError, match="names no state dim"):
+            parse_goal(f"expr:{constant}", DIMS)
 
 
 @pytest.mark.parametrize(

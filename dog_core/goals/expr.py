@@ -198,6 +198,10 @@ def compile_expression(text: str, dims: tuple[str, ...]) -> Callable[[Tensor], T
         raise DogError(f"goal expression {text!r} does not parse: {e.msg} at column {e.offset}") from None
     compiler = _Compiler(text.strip(), dims)
     body = compiler.compile(tree)
+    if not any(isinstance(node, ast.Name) and node.id in dims for node in ast.walk(tree)):
+        raise DogError(
+            f"goal expression {text!r} names no state dim ({', '.join(dims)}): a constant cannot steer a plan"
+        )
 
     def energy(traj: Tensor) -> Tensor:
         env = {name: traj[..., i] for i, name in enumerate(dims)}
