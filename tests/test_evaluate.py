@@ -85,6 +85,7 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
             "'reach:x=4,y=3' and the solid obstacle 'box,x0=3.5,y0=2.5,x1=4.5,y1=4.5' can never both hold",
         ),
         (["--goal", "partial:x=9"], "'partial:x=9' asks x = 9, outside the maze's free floor"),
+        (["--goal", "above:x=3 ; below:x=2"], "'above:x=3' and 'below:x=2' can never both hold"),
         (["--json", "/nonexistent/r.json"], "--json /nonexistent/r.json: folder /nonexistent does not exist"),
         (["--plot", "figure.txt"], "--plot figure.txt: a figure must be an image file"),
         (["--suite", "random", "--trajectories", "t.json"], "--trajectories t.json: the file must end in .npz"),

@@ -195,6 +195,25 @@ def test_hostile_or_bad_expressions_are_refused_naming_the_token(text, token):
     assert repr(token) in str(info.value) or token in str(info.value)
 
 
+def test_terms_that_can_never_pass_together_are_refused_naming_both():
+    for spec, says in (
+        ("above:x=3 ; below:x=2", "x cannot stay above 3 and below 2"),
+        ("below:y=1 ; reach:x=1,y=1 ; above:y=2,w=4", "y cannot stay above 2 and below 1"),
+        ("partial:x=1 ; partial:x=5,y=2", "cannot end with x at both 1 and 5"),
+    ):
+        with pytest.raises(DogError, match=says) as info:
+            parse_goal(spec, DIMS).check_consistent()
+        assert str(info.value).count("'") >= 4  # both terms named
+    for fine in (
+        "above:x=2 ; below:x=3",
+        "partial:x=1 ; partial:x=1.5",
+        "partial:x=1 ; partial:y=5",
+        "above:x=3 ; below:x=2,w=0",
+        "above:x=3 ; above:y=1",
+    ):
+        parse_goal(fine, DIMS).check_consistent()
+
+
 def test_expression_errors_at_evaluation_are_clear():
     with pytest.raises(DogError, match="one value per plan step"):
         parse_goal("expr:x * 2", DIMS).energy(traj((0, 0), (1, 1)))

@@ -109,6 +109,17 @@ class Goal:
     def to_spec(self) -> str:
         return " ; ".join(t.to_spec() for t in self.terms)
 
+    def check_consistent(self) -> None:
+        """Refuse, naming both, two weighted terms whose tests can never pass together: an `above`
+        level over a `below` level of the same dim (each needs 90% of the steps on its side), or two
+        `partial` targets of one dim further apart than their tolerances (both judged at the end)."""
+        live = [t for t in self.terms if t.weight != 0.0]
+        for i, a in enumerate(live):
+            for b in live[i + 1 :]:
+                why = _conflict(a, b) or _conflict(b, a)
+                if why:
+                    raise DogError(f"{a.to_spec()!r} and {b.to_spec()!r} can never both hold: {why}")
+
     @property
     def tested(self) -> bool:
         """Whether any weighted term has a pass/fail test (else the goal is measured, not passed)."""
@@ -144,6 +155,19 @@ class Goal:
             return np.logical_and.reduce(seen)
 
         return arrived
+
+
+def _conflict(a: GoalTerm, b: GoalTerm) -> str | None:
+    """Why terms a and b can never both be satisfied, or None (`Goal.check_consistent`)."""
+    if isinstance(a, Bound) and isinstance(b, Bound) and a.dim == b.dim and a.sign > 0 > b.sign:
+        if a.level > b.level:
+            return f"{a.dim} cannot stay above {a.level:g} and below {b.level:g}"
+    if isinstance(a, Partial) and isinstance(b, Partial):
+        for dim in set(a.targets) & set(b.targets):
+            gap = abs(a.targets[dim] - b.targets[dim])
+            if gap > a.tolerance + b.tolerance:
+                return f"the episode cannot end with {dim} at both {a.targets[dim]:g} and {b.targets[dim]:g}"
+    return None
 
 
 def _fields(kind: str, body: str) -> dict[str, str]:

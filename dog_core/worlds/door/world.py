@@ -96,6 +96,7 @@ class DoorWorld(NoSuite):
         if obstacles:
             raise no_such(self.scene.name, "--obstacle", "the door scene has nothing to place obstacles in")
         goal = parse_goal(goal_spec, self.scene.state_dims)
+        goal.check_consistent()
         for term in goal.terms:
             angle = getattr(term, "targets", {}).get("hinge")
             if isinstance(term, Bound) and term.dim == "hinge":

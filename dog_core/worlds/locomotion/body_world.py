@@ -123,7 +123,7 @@ class LocomotionWorld(NoSuite):
 
     def check_goal(self, goal_spec: str, obstacles: tuple[str, ...]) -> None:
         self._no_obstacles(obstacles)
-        parse_goal(goal_spec, self.scene.state_dims)
+        parse_goal(goal_spec, self.scene.state_dims).check_consistent()
 
     def metrics(self, scenario: Scenario, rollout: Rollout, batch) -> dict:
         b = self.body

@@ -133,6 +133,7 @@ class MazeWorld:
         cell can meet: goals whose terms can never hold together, named in one line."""
         shapes = [(f"the solid obstacle {spec!r}", parse_shape(spec)) for spec in obstacles]
         goal = parse_goal(goal_spec, self.scene.state_dims)
+        goal.check_consistent()
         shapes += [
             (f"{t.to_spec()!r}", t.shape)
             for t in goal.terms
