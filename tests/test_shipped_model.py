@@ -155,3 +155,19 @@ def test_train_cli_refuses_a_missing_dataset(tmp_path, monkeypatch):
         timeout=120,
     )
     assert r.returncode == 2 and "not found" in r.stderr and "generate" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--planner-steps", "0"], "--planner-steps must be >= 1, got 0"),
+        (["--executor-steps", "-3"], "--executor-steps must be >= 1, got -3"),
+        (["--threads", "-1"], "--threads must be >= 0"),
+    ],
+)
+def test_train_cli_refuses_bad_flags_before_reading_data(tmp_path, flags, message):
+    r = run_cli("train", "--scene", "hopper", "--out", str(tmp_path / "m"), *flags)
+    assert r.returncode == 2 and message in r.stderr and "not found" not in r.stderr, r.stderr
+    (tmp_path / "file").write_text("")
+    r = run_cli("train", "--scene", "hopper", "--out", str(tmp_path / "file"))
+    assert r.returncode == 2 and "is a file; it must be the checkpoint folder" in r.stderr, r.stderr

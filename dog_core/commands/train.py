@@ -8,6 +8,7 @@ the checkpoints and prints.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Literal
 
 from dog_core.commands.common import DeviceFlags, SceneFlags
@@ -98,6 +99,13 @@ def run(args: Train) -> int:
         raise DogError("train needs --out DIR (the checkpoint directory)")
     if args.planner_only + args.executor_only + args.baseline > 1:
         raise DogError("--planner-only, --executor-only and --baseline exclude each other")
+    for flag, value, low in (("planner-steps", args.planner_steps, 1), ("executor-steps", args.executor_steps, 1)):
+        if value is not None and value < low:
+            raise DogError(f"--{flag} must be >= {low}, got {value}")
+    if args.threads is not None and args.threads < 0:
+        raise DogError(f"--threads must be >= 0 (0: torch's default), got {args.threads}")
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise DogError(f"--out {args.out} is a file; it must be the checkpoint folder")
     chosen = configs(args)
     placement = Placement.from_environment(args.device)
     try:

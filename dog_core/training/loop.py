@@ -48,8 +48,9 @@ class LoopConfig:
     """torch threads; 0 keeps torch's default."""
 
     def __post_init__(self) -> None:
-        if self.steps < 1 or self.batch_size < 1 or self.save_every < 1:
-            raise DogError(f"steps, batch_size and save_every must be >= 1: {self}")
+        for name in ("steps", "batch_size", "save_every"):
+            if getattr(self, name) < 1:
+                raise DogError(f"training {name} must be >= 1, got {getattr(self, name)}")
         if not (0.0 <= self.ema_decay < 1.0) or not (self.lr > 0 and math.isfinite(self.lr)):
             raise DogError(f"need 0 <= ema_decay < 1 and lr > 0: {self}")
         if self.lr_final is not None and not (0 < self.lr_final <= self.lr):
