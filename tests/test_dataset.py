@@ -70,6 +70,7 @@ def test_generate_writes_a_dataset_that_loads_back(minari_root):
         (["--scene", "maze2d-spiral"], "unknown scene 'maze2d-spiral'"),
         (["--steps", "0"], "--steps must be a positive"),
         (["--dataset-id", "not an id!"], "malformed dataset id"),
+        (["--dataset-id", "test/noversion"], "malformed dataset id"),  # minari itself raised a TypeError
         (["--action-noise", "nan"], "--action-noise"),
         (["--dataset-id", "dog/hopper-medium-v0"], "generate --scene hopper --level medium"),
     ],

@@ -19,7 +19,7 @@ def check_dataset_id_free(dataset_id: str) -> None:
 
     try:
         parse_dataset_id(dataset_id)
-    except ValueError:
+    except (ValueError, TypeError):  # minari 0.5 raises TypeError for an id without its -vN
         raise DogError(f"malformed dataset id {dataset_id!r}: ids look like namespace/name-v0") from None
     root = os.environ.get("MINARI_DATASETS_PATH") or os.path.join(os.path.expanduser("~"), ".minari", "datasets")
     try:
