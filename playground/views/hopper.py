@@ -209,7 +209,8 @@ class HopperView:
     """A goal the sliders cannot show (the "Describe the goal" box's answer), until a slider moves."""
 
     def check_goal_text(self, spec: str) -> None:
-        """Any spec the parser takes runs here (no obstacles, no floor)."""
+        """The world's own check (no obstacles here; no terms that can never hold together)."""
+        self.world.check_goal(spec, ())
 
     def set_goal_spec(self, spec: str) -> None:
         """Run `spec` (a checked spec) in place of the sliders' goal; moving a slider or choosing a

@@ -260,6 +260,7 @@ class MazeGoalPanel:
             return
         try:
             rows = gr.rows_from_spec(self.spec_text.value, self.dims)
+            self.world.check_goal(gr.spec_of(rows, self.dims), ())  # terms that can never hold together
         except DogError as e:
             self.session.show_error(e)
             return
