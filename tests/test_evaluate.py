@@ -90,8 +90,8 @@ def test_evaluate_writes_json_trajectories_and_plot(tmp_path):
         (["--plot", "figure.txt"], "--plot figure.txt: a figure must be an image file"),
         (["--suite", "random", "--trajectories", "t.json"], "--trajectories t.json: the file must end in .npz"),
         (
-            ["--goal", "reach:x=3,y=4 ; avoid:circle,cx=3,cy=4,r=0.5"],
-            "'reach:x=3,y=4' and 'avoid:circle,cx=3,cy=4,r=0.5' can never both hold",
+            ["--goal", "reach:x=3,y=4 ; avoid:circle,cx=3,cy=4,r=0.6"],
+            "'reach:x=3,y=4' and 'avoid:circle,cx=3,cy=4,r=0.6' can never both hold",
         ),
     ],
 )
@@ -99,6 +99,22 @@ def test_evaluate_refuses_bad_input(args, message):
     r = run_cli(*args, "--episodes", "1", "--max-steps", "5") if "--episodes" not in args else run_cli(*args)
     assert r.returncode == 2 and message in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_a_target_near_the_edge_of_an_avoided_region_is_allowed_and_a_pipe_is_an_output(tmp_path):
+    import os
+
+    from dog_core.commands.common import check_outputs
+    from dog_core.errors import DogError
+
+    world = get_world("maze2d-open")
+    world.check_goal("reach:x=2,y=2 ; avoid:circle,cx=2.4,cy=2,r=0.5", ())  # (1.6, 2) meets both
+    with pytest.raises(DogError, match="more than 0.5 from its edge"):
+        world.check_goal("reach:x=2,y=2 ; avoid:circle,cx=2,cy=2,r=0.6", ())
+    os.mkfifo(tmp_path / "pipe")
+    check_outputs(json=(str(tmp_path / "pipe"), "json"))  # not a regular file (a pipe, /dev/stdout): as given
+    with pytest.raises(DogError, match="must end in .npz"):
+        check_outputs(trajectories=("runs.NPZ", "npz"))  # np.savez would write runs.NPZ.npz
 
 
 def test_a_goal_met_where_it_starts_needs_no_plan_and_reports_it(tmp_path):

@@ -155,7 +155,7 @@ def test_browser_click_sets_target_and_plans(app, tmp_path):
         view.spec_text.value = "reach:x=oops"
         view._apply_spec_text()
         assert view.rows == rows_before and "error" in session.status.content
-        view.spec_text.value = "reach:x=2,y=2 ; avoid:circle,cx=2,cy=2,r=0.5"  # a target it must avoid
+        view.spec_text.value = "reach:x=2,y=2 ; avoid:circle,cx=2,cy=2,r=0.7"  # a target it must avoid
         view._apply_spec_text()
         assert view.rows == rows_before and "can never both hold" in session.status.content
 

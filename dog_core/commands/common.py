@@ -179,7 +179,7 @@ def load_models(checkpoint: str | None, scene, device=None):
     return directory, planner, executor
 
 
-OUTPUT_SUFFIXES = {"json": (".json",), "npz": (".npz",), "rrd": (".rrd",)}
+OUTPUT_SUFFIXES = {"json": (".json",), "npz": (".npz",)}
 """What each kind of output file must be called; figures take any format matplotlib writes."""
 
 
@@ -193,15 +193,21 @@ def check_outputs(**paths: tuple[str | None, str]) -> None:
         if not path:
             continue
         name = f"--{flag.replace('_', '-')} {path}"
-        suffix = Path(path).suffix.lower()
+        target = Path(path)
+        if target.exists() and not target.is_file():  # /dev/stdout, a pipe: written as given
+            continue
         if kind == "figure":
             from matplotlib.backend_bases import FigureCanvasBase
 
-            if suffix.lstrip(".") not in FigureCanvasBase.get_supported_filetypes():
+            if target.suffix.lower().lstrip(".") not in FigureCanvasBase.get_supported_filetypes():
                 raise DogError(f"{name}: a figure must be an image file matplotlib writes (.png, .pdf, .svg, ...)")
-        elif suffix not in OUTPUT_SUFFIXES[kind]:
+        elif target.suffix not in OUTPUT_SUFFIXES[kind]:  # exact: np.savez adds .npz to x.NPZ
             raise DogError(f"{name}: the file must end in {' or '.join(OUTPUT_SUFFIXES[kind])}")
-        folder = Path(path).parent
+        if target.exists():
+            if not os.access(target, os.W_OK):
+                raise DogError(f"{name}: the file is not writable")
+            continue
+        folder = target.parent
         if not folder.is_dir():
             raise DogError(f"{name}: folder {folder} does not exist")
         if not os.access(folder, os.W_OK):

@@ -226,11 +226,12 @@ def run_protocol_command(args: Evaluate, world) -> int:
     }
     m.update(latency_metrics(result.rollout))
     pub = m["diffuser_published"]
+    p50 = m["plan_latency_ms_p50"]
     print(
         f"{world.scene.name} {args.protocol}: normalised score {m['score_mean']:.1f} +- {m['score_stderr']:.1f} "
         f"(return {m['return_mean']:.1f} over {world.scene.max_episode_steps} steps, {m['episodes']} episodes, "
         f"reached {100 * m['reached_rate']:.0f}%); Diffuser published {pub[0]:.1f} +- {pub[1]:.1f}; "
-        f"replan p50 {m['plan_latency_ms_p50']:.0f} ms; {seconds:.0f} s"
+        f"replan p50 {'-' if p50 is None else f'{p50:.0f} ms'}; {seconds:.0f} s"
     )
     write_json(args.json, m)
     if args.plot:

@@ -39,8 +39,8 @@ class UnetConfig:
         object.__setattr__(self, "dim_mults", tuple(int(m) for m in self.dim_mults))
         if self.state_dim < 1 or self.dim < 1 or not self.dim_mults or min(self.dim_mults) < 1:
             raise DogError(
-                f"invalid U-Net sizes: dim {self.dim} and dim_mults {self.dim_mults} must be >= 1 "
-                f"(state_dim {self.state_dim})"
+                f"invalid U-Net sizes: state_dim {self.state_dim}, dim {self.dim} and dim_mults {self.dim_mults} "
+                "must all be >= 1"
             )
         for m in self.dim_mults:
             if (self.dim * m) % self.groups:

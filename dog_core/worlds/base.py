@@ -92,11 +92,14 @@ class Scene:
         the door), in one line, before it is asked for a plan."""
         dims = tuple(planner.state_dims)
         if dims != self.state_dims:
-            shown = ", ".join(dims[:6]) + (", ..." if len(dims) > 6 else "")
-            raise DogError(
-                f"the planner in {directory} plans {len(dims)}-dim states ({shown}; trained for scene "
-                f"{planner.meta.get('scene', '?')!r}), not the {self.state_dim} of scene {self.name!r}"
-            )
+            trained = f"trained for scene {planner.meta.get('scene', '?')!r}"
+            if len(dims) != self.state_dim:
+                shown = ", ".join(dims[:6]) + (", ..." if len(dims) > 6 else "")
+                why = f"plans {len(dims)}-dim states ({shown}; {trained}), not the {self.state_dim} of"
+            else:
+                k = next(i for i, (a, b) in enumerate(zip(dims, self.state_dims)) if a != b)
+                why = f"plans state dim {k} as {dims[k]!r} ({trained}), where it is {self.state_dims[k]!r} in"
+            raise DogError(f"the planner in {directory} {why} scene {self.name!r}")
         if executor is not None and (executor.config.state_dim, executor.config.action_dim) != (
             self.state_dim,
             len(self.action_dims),

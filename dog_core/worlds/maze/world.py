@@ -131,11 +131,11 @@ class MazeWorld:
     def check_goal(self, goal_spec: str, obstacles: tuple[str, ...]) -> None:
         """Refuse a target off the free floor or inside a solid obstacle, and a partial goal no free
         cell can meet: goals whose terms can never hold together, named in one line."""
-        shapes = [(f"the solid obstacle {spec!r}", parse_shape(spec)) for spec in obstacles]
+        shapes = [(f"the solid obstacle {spec!r}", parse_shape(spec), False) for spec in obstacles]
         goal = parse_goal(goal_spec, self.scene.state_dims)
         goal.check_consistent()
         shapes += [
-            (f"{t.to_spec()!r}", t.shape)
+            (f"{t.to_spec()!r}", t.shape, True)  # avoided, not solid: within the tolerance of its edge passes
             for t in goal.terms
             if isinstance(t, Avoid) and t.weight > 0 and (t.x, t.y) == ("x", "y")
         ]
@@ -147,10 +147,12 @@ class MazeWorld:
                 tx, ty = term.targets["x"], term.targets["y"]
                 if not self.layout.is_free_point(tx, ty):
                     raise DogError(f"target ({tx:g}, {ty:g}) of {term.to_spec()!r} is outside the maze's free space")
-                for what, shape in shapes:
-                    if shape.distance(tx, ty) < 0:
+                for what, shape, avoided in shapes:
+                    if shape.distance(tx, ty) < (-term.tolerance if avoided else 0.0):
+                        deep = f", more than {term.tolerance:g} from its edge" if avoided else ""
                         raise DogError(
-                            f"{term.to_spec()!r} and {what} can never both hold: the target ({tx:g}, {ty:g}) is inside it"
+                            f"{term.to_spec()!r} and {what} can never both hold: the target ({tx:g}, {ty:g}) is "
+                            f"inside it{deep}"
                         )
             for dim in ("x", "y"):
                 if dim in term.targets:
