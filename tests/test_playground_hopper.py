@@ -86,8 +86,8 @@ def test_presets_replan_and_run_hops_forward(app, tmp_path):
             n = len(client.line_segments("/session/plans"))
             client.set_gui("Preset", preset)
             assert client.wait(lambda s=spec: session.goal_spec() == s, 20)
-            if preset == "slower":  # a new goal re-plans
-                assert client.wait(lambda n=n: len(client.line_segments("/session/plans")) > n, 60)
+            # a new goal re-plans (wait for its drawing: the worker can look idle before the replan is queued)
+            assert client.wait(lambda n=n: len(client.line_segments("/session/plans")) > n, 60)
             # a preset sets the goal only: the scale, replan interval and held vx stay where they were
             assert session.scale.value == pytest.approx(defaults.scale) and session.replan.value == agent.replan_every
             assert session.view.hold_vx.value == (SCENE_VX in agent.held_dims)
