@@ -185,7 +185,7 @@ OUTPUT_SUFFIXES = {"json": (".json",), "npz": (".npz",)}
 
 def check_outputs(**paths: tuple[str | None, str]) -> None:
     """Refuse, before any work is done, an output `--flag` whose folder does not exist or is not
-    writable, or whose name is not of its kind (`kind`: json, npz, rrd or figure): results computed
+    writable, or whose name is not of its kind (`kind`: json, npz or figure): results computed
     for minutes must not be lost at the end for want of a folder. `paths`: flag -> (path, kind)."""
     import os
 

@@ -79,6 +79,11 @@ class Evaluate(SceneFlags, DeviceFlags, SamplerFlags, AgentFlags, LanguageFlags)
     """log every episode to this rerun recording (.rrd)"""
 
 
+def _ms(latency: float | None) -> str:
+    """A latency for the summary lines: '-' where no episode needed a plan (each began satisfied)."""
+    return "-" if latency is None else f"{latency:.0f} ms"
+
+
 def run(args: Evaluate) -> int:
     from dog_core.evaluation.evaluate import METHODS, evaluate_scenario, scenario_agent_config
 
@@ -137,10 +142,9 @@ def run(args: Evaluate) -> int:
                 )
                 m = res.metrics
                 m["seconds"] = time.perf_counter() - t0
-                p50 = m["plan_latency_ms_p50"]  # None where no episode needed a plan (each began satisfied)
                 print(
-                    f"{sc.name:15s} {method:7s} {world.summary_line(m)}  plan p50 "
-                    f"{'-' if p50 is None else f'{p50:.0f} ms'}  ({m['seconds']:.0f} s)",
+                    f"{sc.name:15s} {method:7s} {world.summary_line(m)}  plan p50 {_ms(m['plan_latency_ms_p50'])}  "
+                    f"({m['seconds']:.0f} s)",
                     flush=True,
                 )
                 if res.rollout.recording_error:
@@ -226,12 +230,11 @@ def run_protocol_command(args: Evaluate, world) -> int:
     }
     m.update(latency_metrics(result.rollout))
     pub = m["diffuser_published"]
-    p50 = m["plan_latency_ms_p50"]
     print(
         f"{world.scene.name} {args.protocol}: normalised score {m['score_mean']:.1f} +- {m['score_stderr']:.1f} "
         f"(return {m['return_mean']:.1f} over {world.scene.max_episode_steps} steps, {m['episodes']} episodes, "
         f"reached {100 * m['reached_rate']:.0f}%); Diffuser published {pub[0]:.1f} +- {pub[1]:.1f}; "
-        f"replan p50 {'-' if p50 is None else f'{p50:.0f} ms'}; {seconds:.0f} s"
+        f"replan p50 {_ms(m['plan_latency_ms_p50'])}; {seconds:.0f} s"
     )
     write_json(args.json, m)
     if args.plot:

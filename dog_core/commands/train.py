@@ -99,9 +99,9 @@ def run(args: Train) -> int:
         raise DogError("train needs --out DIR (the checkpoint directory)")
     if args.planner_only + args.executor_only + args.baseline > 1:
         raise DogError("--planner-only, --executor-only and --baseline exclude each other")
-    for flag, value, low in (("planner-steps", args.planner_steps, 1), ("executor-steps", args.executor_steps, 1)):
-        if value is not None and value < low:
-            raise DogError(f"--{flag} must be >= {low}, got {value}")
+    for flag, value in (("planner-steps", args.planner_steps), ("executor-steps", args.executor_steps)):
+        if value is not None and value < 1:
+            raise DogError(f"--{flag} must be >= 1, got {value}")
     if args.threads is not None and args.threads < 0:
         raise DogError(f"--threads must be >= 0 (0: torch's default), got {args.threads}")
     if Path(args.out).exists() and not Path(args.out).is_dir():
