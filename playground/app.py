@@ -219,13 +219,20 @@ class Playground:
         view_for(shared.world).draw_world(client.scene, shared.world)
         session = Session(client, shared, scenes=self.scenes(), on_switch=self.switch)
         self.sessions[client.client_id] = session
+        self._callers_changed()
         return session
+
+    def _callers_changed(self) -> None:
+        """One tab plans on its own thread; two or more share network calls through the batcher."""
+        if self.batcher is not None:
+            self.batcher.solo = len(self.sessions) <= 1
 
     def _connect(self, client: viser.ClientHandle) -> None:
         self._open(client, self.shared)
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         session = self.sessions.pop(client.client_id, None)
+        self._callers_changed()
         if session is not None:
             self._retire(session)
 

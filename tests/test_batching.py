@@ -15,6 +15,7 @@ from dog_core.errors import DogError
 from dog_core.goals import Goal, parse_goal
 from dog_core.goals.terms import GoalTerm
 from dog_core.planning.agent import warm_start_plans
+from dog_core.planning import batching
 from dog_core.planning.batching import PlanBatcher
 from dog_core.planning.guided import PlanRequest, SamplerSettings, sample_batch, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
@@ -141,3 +142,24 @@ def test_a_request_that_breaks_the_call_is_served_alone(planner):
     batcher.close()
     assert isinstance(results[1], DogError) and "finite numbers" in str(results[1])
     _same(results[0], sample_plans(planner, good.goal, good.starts, SETTINGS, seed=good.seed))
+
+
+def test_a_solo_caller_is_served_on_its_own_thread_with_the_same_plans(planner):
+    """One tab: no gathering wait and no hand-off to the worker (the replan the robot waits for),
+    and the plans those of `sample_plans`."""
+    batcher = PlanBatcher(lock=threading.Lock(), gather_s=5.0)  # a gathering wait would show as 5 s
+    batcher.solo = True
+    served_on = []
+    real = batching.sample_plans
+    batching.sample_plans = lambda *a, **k: served_on.append(threading.current_thread()) or real(*a, **k)
+    try:
+        r = _requests()[0]
+        got = batcher.sample(planner, r.goal, r.starts, SETTINGS, seed=r.seed)
+        again = batcher.sample(planner, r.goal, r.starts, SETTINGS, seed=r.seed)
+    finally:
+        batching.sample_plans = real
+        batcher.close()
+    assert served_on == [threading.current_thread()] * 2
+    _same(got, sample_plans(planner, r.goal, r.starts, SETTINGS, seed=r.seed))
+    _same(again, got)
+    assert (batcher.requests, batcher.calls) == (2, 2)

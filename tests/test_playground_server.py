@@ -144,8 +144,10 @@ def test_a_click_and_a_slider_over_the_wire_replan(app):
 
 def test_two_clients_keep_separate_targets(app):
     a, sa = connect(app, set())
+    solo_with_one = app.batcher is None or app.batcher.solo
     b, sb = connect(app, {sa.client.client_id})
     try:
+        assert solo_with_one and (app.batcher is None or not app.batcher.solo)  # two tabs share network calls
         a.click_floor(2.0, 4.0)
         b.click_floor(4.0, 2.0)
         assert a.wait(lambda: gr.target_of(sa.view.rows, sa.dims) == (2.0, 4.0), 20)

@@ -56,6 +56,10 @@ class PlanBatcher:
         """Network calls made (one per group)."""
         self.requests = 0
         """Requests served."""
+        self.solo = False
+        """Serve each request at once on its caller's own thread: with one caller (one playground
+        tab) there is nothing to share a call with, and the gathering wait and the two thread
+        hand-offs are pure latency on a replan the robot waits for."""
         self._thread = threading.Thread(target=self._loop, name="plan-batcher", daemon=True)
         self._thread.start()
 
@@ -71,6 +75,10 @@ class PlanBatcher:
         past: np.ndarray | None = None,
     ) -> Plan:
         """`sample_plans(...)`, sharing a network call with whatever other requests come with it."""
+        if self.solo:
+            with self._lock or nullcontext():
+                self.calls, self.requests = self.calls + 1, self.requests + 1
+                return sample_plans(planner, goal, starts, settings, seed=seed, history=history, init=init, past=past)
         pending = _Pending(planner, PlanRequest(goal, starts, seed, history, init, past), settings)
         with self._cv:
             if self._closed:
