@@ -96,6 +96,8 @@ class SamplerFlags:
     """how the guidance step follows the noise level (default: the world's)"""
     warm_fraction: float | None = None
     """share of the schedule a warm start re-noises to (default 0.5)"""
+    guide_fraction: float | None = None
+    """share of the reverse steps, the last ones, that are guided (default: 1, all)"""
 
     def sampler(self, base):
         """`base` (a `SamplerSettings`) with the flags given."""
@@ -106,6 +108,7 @@ class SamplerFlags:
             "grad_norm": self.grad_norm,
             "guide_schedule": self.guide_schedule,
             "warm_fraction": self.warm_fraction,
+            "guide_fraction": self.guide_fraction,
         }
         if self.warm_fraction is not None and not 0.0 < self.warm_fraction <= 1.0:
             raise DogError(f"--warm-fraction must be in (0, 1], got {self.warm_fraction}")
