@@ -93,6 +93,10 @@ PAGE_STEPS = 2
 world's 5 a hopper replan took ~50 ms in the page, every 2 env steps (16 ms of sim time), so the
 robot ran at 0.2x real time; headless, 2 steps move every goal as 5 do (docs/playground.md, "The
 hopper's fast planner" and "Every robot's page")."""
+PAGE_GUIDE_FRACTION = 0.5
+"""Of the page's 2 reverse steps, only the last is guided: one backward pass fewer per replan, the
+goals moved as guiding both (headless), the page faster (docs/playground.md, "One tab plans on
+its own thread")."""
 BODY_RGB = (204, 153, 102)
 DENOISE_LIFT = 1.2
 """Metres above the guided torso paths at which the scrubber draws the unguided ones."""
@@ -155,9 +159,11 @@ class HopperView:
         cam.up, cam.position, cam.look_at = (0.0, 0.0, 1.0), (0.5, -4.0, 1.4), (0.0, 0.0, 0.8)
 
     def sampler_defaults(self) -> SamplerSettings:
-        """PAGE_STEPS on a world with a fast planner measured at it (the hopper's, the walker's), else the world's."""
-        fast = self.world.scene.fast_checkpoint is not None
-        return replace(self.world.sampler_defaults(), steps=PAGE_STEPS) if fast else self.world.sampler_defaults()
+        """PAGE_STEPS and PAGE_GUIDE_FRACTION on a world with a fast planner measured at them (the
+        hopper's, the walker's), else the world's."""
+        if self.world.scene.fast_checkpoint is None:
+            return self.world.sampler_defaults()
+        return replace(self.world.sampler_defaults(), steps=PAGE_STEPS, guide_fraction=PAGE_GUIDE_FRACTION)
 
     # -- GUI -----------------------------------------------------------------------------------
     def build_goal_controls(self) -> None:
