@@ -2,7 +2,7 @@
 world in real time (one env step per env dt of wall time) until paused, reset or told to stop.
 
 A session mixes this in and provides `state`, `env_step`, `sim_time`, `recording`, `status`,
-`last_plan` (the plan followed, if any), `settings()`, `refresh()`, `show_error()`,
+`last_plan` (the plan followed, if any), `closed` (the tab is gone), `settings()`, `refresh()`, `show_error()`,
 `rollout_changed()` (Run began or the rollout ended: the page's buttons and status), and three hooks:
 `_replay_started(plan)` / `_replay_finished(path)` (the page's own copy of the rollout, for replay),
 `_rollout_goal()` (the goal spec and obstacles the recording notes at Run), `_step_rollout()` (one
@@ -82,5 +82,5 @@ class RolloutControls:
             path = self.recording.end_rollout(self.env_step, self._stop_reason)
             self._replay_finished(path)
             self.rollout_changed()
-            if path is not None:
+            if path is not None and not self.closed:
                 self.status.say(note=f"rollout saved: {path}")

@@ -180,7 +180,10 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
         self.keyboard.show_help(getattr(self.view, "help_lines", ()))
 
     def rollout_changed(self) -> None:
-        """Run started or the rollout ended: Run and Pause enabled for what can be done now."""
+        """Run started or the rollout ended: Run and Pause enabled for what can be done now (nothing
+        once the tab is closed: its scene handles are gone)."""
+        if self.closed:
+            return
         if self.running:
             self._restart_timing()
         self.run_button.disabled, self.pause_button.disabled = self.running, not self.running
@@ -230,8 +233,9 @@ class Session(SamplerPanel, RolloutControls, Lockstep, DenoisingPanel, ReplayPan
     # -- planning ------------------------------------------------------------------------------
     def refresh(self) -> None:
         """Redraw the goal now and request a new plan in the background (latest wins). Before the
-        session is built it does nothing: the build ends with a refresh of whatever was edited."""
-        if not self._ready.is_set():
+        session is built it does nothing (the build ends with a refresh of whatever was edited), nor
+        after the tab closed."""
+        if not self._ready.is_set() or self.closed:
             return
         self._log_goal_changes()
         self.view.draw_goal()

@@ -14,8 +14,8 @@ import torch
 from dog_core.errors import DogError
 from dog_core.goals import Goal, parse_goal
 from dog_core.goals.terms import GoalTerm
-from dog_core.planning.agent import warm_start_plans
 from dog_core.planning import batching
+from dog_core.planning.agent import warm_start_plans
 from dog_core.planning.batching import PlanBatcher
 from dog_core.planning.guided import PlanRequest, SamplerSettings, sample_batch, sample_plans
 from dog_core.planning.planner import DiffusionPlanner
