@@ -26,6 +26,7 @@ from dog_core.planning.guided import Plan, sample_plans
 from dog_core.planning.planner import TRAIN_HINT, DiffusionPlanner
 from dog_core.recording import RerunRecorder
 from dog_core.worlds.registry import DEFAULT_SCENE, World, get_world, worlds
+from playground.memory_trim import PeriodicTrim, trim
 from playground.session import Session
 
 
@@ -176,6 +177,7 @@ class Playground:
         view.frame_camera(self.server.initial_camera, world)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
+        self._trim = PeriodicTrim()
 
     def shared_for(self, scene: str) -> Shared:
         """The models of `scene`, loaded on first use and kept (a DogError if it has none).
@@ -286,6 +288,7 @@ class Playground:
         for key, value in session_counts(session).items():
             self.served[key] += value
         self._replan_ms.extend(session.replan_ms)
+        trim()  # what the tab held goes back to the system, not to malloc's heaps
 
     def summary(self) -> str:
         """One line on what every tab since the start did: the server prints it when it stops."""
@@ -319,6 +322,7 @@ class Playground:
             self.shared.recorder.close()
         if self.batcher is not None:
             self.batcher.close()
+        self._trim.stop()
         self.server.stop()
 
     def _one_at_a_time(self, *args, **kwargs) -> Plan:
