@@ -112,6 +112,8 @@ class SamplerFlags:
         }
         if self.warm_fraction is not None and not 0.0 < self.warm_fraction <= 1.0:
             raise DogError(f"--warm-fraction must be in (0, 1], got {self.warm_fraction}")
+        if self.guide_fraction is not None and not 0.0 <= self.guide_fraction <= 1.0:
+            raise DogError(f"--guide-fraction must be in [0, 1], got {self.guide_fraction}")
         return replace(base, **{k: v for k, v in given.items() if v is not None})
 
 
